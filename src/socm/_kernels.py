@@ -1,0 +1,146 @@
+"""Compiled inner loops (numba). Weights are held unit-minor, as ``wT[dim, units]``,
+so every inner loop runs over units and vectorises without reordering a sum:
+results are the same bits as the plain sequential formulas.
+
+The compiled code is cached on disk (``cache=True``): only the first process pays
+for compilation. ``nogil=True`` lets threads train several maps at once.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+_BLOCK = 1024
+
+
+@njit(cache=True, nogil=True)
+def _sq_distances(wT, x, out):
+    """out[u] = ||x - w_u||^2, summed over dimensions in order."""
+    out[:] = 0.0
+    for k in range(wT.shape[0]):
+        xk = x[k]
+        for u in range(wT.shape[1]):
+            t = xk - wT[k, u]
+            out[u] += t * t
+
+
+@njit(cache=True, nogil=True)
+def _argmin(d):
+    """Index of the smallest entry; ties go to the lowest index (eq. 3)."""
+    best = 0
+    for u in range(1, d.shape[0]):
+        if d[u] < d[best]:
+            best = u
+    return best
+
+
+@njit(cache=True, nogil=True)
+def mean_quantization_error(wT, X):
+    """Mean distance of the inputs to their BMU weights (eq. 10)."""
+    d = np.empty(wT.shape[1])
+    total = 0.0
+    for i in range(X.shape[0]):
+        _sq_distances(wT, X[i], d)
+        total += math.sqrt(d[_argmin(d)])
+    return total / X.shape[0]
+
+
+@njit(cache=True, nogil=True)
+def train_online(wT, rows, cols, X, order, start, stop, n_total, sigma0, eta0, tau1,
+                 qe_interval, qe_out):
+    """Iterations ``start..stop-1`` of the online rule (eqs. 3-9), in place on ``wT``.
+
+    The schedules use the global iteration ``n`` and ``n_total``, so training in
+    chunks gives the same result as one call. When ``qe_interval > 0`` the
+    quantization error after iteration ``n`` is written to
+    ``qe_out[(n + 1) // qe_interval - 1]`` whenever ``n + 1`` is a multiple of
+    ``qe_interval``, and to the last slot after the final iteration.
+    """
+    units = rows * cols
+    dim = wT.shape[0]
+    d = np.empty(units)
+    g = np.empty(units)
+    gauss = np.empty(max(rows, cols))
+    hr = np.empty(rows)
+    hc = np.empty(cols)
+    _sq_distances(wT, X[order[start]], d)
+    for n in range(start, stop):
+        x = X[order[n]]
+        bmu = _argmin(d)
+        br, bc = bmu // cols, bmu % cols
+        sigma = sigma0 * math.exp(-n / tau1)  # eq. 6
+        eta = eta0 * math.exp(-n / n_total)  # eq. 9, tau2 = N
+        two_s2 = 2.0 * sigma * sigma
+        # eqs. 4-5: the Gaussian of a squared lattice distance is separable, and
+        # each factor only takes the values exp(-k^2 / 2 sigma^2), k = 0, 1, ...
+        for k in range(gauss.shape[0]):
+            gauss[k] = math.exp(-(k * k) / two_s2)
+        for r in range(rows):
+            hr[r] = gauss[abs(r - br)]
+        for c in range(cols):
+            hc[c] = gauss[abs(c - bc)]
+        for r in range(rows):
+            for c in range(cols):
+                g[r * cols + c] = (hr[r] * hc[c]) * eta
+        # eq. 8, fused with the distances to the next input (eq. 3), one pass.
+        record = qe_interval > 0 and ((n + 1) % qe_interval == 0 or n + 1 == n_total)
+        if n + 1 < stop and not record:
+            y = X[order[n + 1]]
+            d[:] = 0.0
+            for k in range(dim):
+                xk = x[k]
+                yk = y[k]
+                for u in range(units):
+                    w = wT[k, u] + g[u] * (xk - wT[k, u])
+                    wT[k, u] = w
+                    t = yk - w
+                    d[u] += t * t
+        else:
+            for k in range(dim):
+                xk = x[k]
+                for u in range(units):
+                    wT[k, u] += g[u] * (xk - wT[k, u])
+            if record:
+                slot = (n + 1) // qe_interval - 1 if (n + 1) % qe_interval == 0 else -1
+                qe_out[slot] = mean_quantization_error(wT, X)
+            if n + 1 < stop:
+                _sq_distances(wT, X[order[n + 1]], d)
+
+
+@njit(cache=True, nogil=True, parallel=True)
+def best_units(Q, wT, wsq, normalize):
+    """Flat BMU index of each row of ``Q`` against the weights ``wT``.
+
+    ``wT`` may be a slice of the weight dimensions (the attribute part, for
+    requirement-only queries whose symbol code is zero), while ``wsq`` holds the
+    full squared norms, so ``wsq[u] - 2 q.w_u`` orders units as the full
+    Euclidean distance does (eq. 3). With ``normalize`` each row is first scaled
+    to unit length; an all-zero row gets -1.
+    """
+    n, dim = Q.shape
+    units = wT.shape[1]
+    out = np.empty(n, dtype=np.int64)
+    n_blocks = (n + _BLOCK - 1) // _BLOCK
+    for b in prange(n_blocks):  # one scratch buffer per block, not per query
+        acc = np.empty(units)
+        for i in range(b * _BLOCK, min(n, (b + 1) * _BLOCK)):
+            scale = 1.0
+            if normalize:
+                norm = 0.0
+                for k in range(dim):
+                    norm += Q[i, k] * Q[i, k]
+                if norm == 0.0:
+                    out[i] = -1
+                    continue
+                scale = 1.0 / math.sqrt(norm)
+            acc[:] = wsq
+            for k in range(dim):
+                qk = -2.0 * scale * Q[i, k]
+                if qk != 0.0:
+                    for u in range(units):
+                        acc[u] += qk * wT[k, u]
+            out[i] = _argmin(acc)
+    return out

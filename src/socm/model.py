@@ -1,0 +1,227 @@
+"""The Self-Organizing Contextual Map: scenario -> vectors -> map -> domains -> allocation."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from pathlib import Path
+
+import numpy as np
+
+from . import _kernels
+from .allocation import Allocation, BatchAllocation, split_coverage
+from .contextual import DomainMode, contextual_labels, robot_domains
+from .encoding import (
+    attribute_code,
+    normalize_rows,
+    requirement_weights,
+    robot_inputs,
+    symbol_code,
+    task_index,
+    task_inputs,
+)
+from .errors import InputError
+from .scenario import Scenario, load_scenario
+from .som import NotFittedError, SelfOrganizingMap, lattice_shape
+
+__all__ = ["SOCM"]
+
+
+class SOCM:
+    """Task allocation with a Self-Organizing Contextual Map.
+
+    Parameters
+    ----------
+    rows, cols : int or None
+        Lattice size; ``None`` applies the sizing rule of eq. 1 (8 x 8 for the paper).
+    iterations, sigma0, eta0 : int, float, float
+        ``N``, the initial radius and the initial learning rate (eqs. 6-9).
+    random_state : int, numpy.random.Generator or None
+        Seed of the map's generator.
+    domains : {"unit", "task"}
+        How units are handed to robots. ``"unit"`` (default, the paper's
+        nested domains): each unit to the robot vector nearest to its own
+        weights. ``"task"``: each task's cluster to the robot nearest to the
+        weights of the task's BMU.
+    qe_interval : int
+        Iterations between recorded quantization errors (Fig. 3).
+
+    Attributes
+    ----------
+    scenario_ : Scenario
+    map_ : SelfOrganizingMap
+    task_bmus_ : ndarray (tasks,)
+        Flat BMU of every task input: the feature map (Fig. 2).
+    labels_ : ndarray (units,)
+        Task index of every unit: the contextual map (Fig. 4).
+    domains_ : ndarray (units,)
+        Robot index of every unit: the nested domains (Fig. 5).
+    """
+
+    def __init__(self, rows=None, cols=None, iterations=2000, sigma0=5.0, eta0=0.1,
+                 random_state=None, domains: DomainMode = "unit", qe_interval=50):
+        self.rows = rows
+        self.cols = cols
+        self.iterations = iterations
+        self.sigma0 = sigma0
+        self.eta0 = eta0
+        self.random_state = random_state
+        self.domains = domains
+        self.qe_interval = qe_interval
+
+    def get_params(self) -> dict:
+        return {k: getattr(self, k) for k in ("rows", "cols", "iterations", "sigma0", "eta0",
+                                              "random_state", "domains", "qe_interval")}
+
+    def make_map(self, scenario: Scenario) -> SelfOrganizingMap:
+        """The untrained map for ``scenario``; an unset lattice is sized by eq. 1
+        with ``Obs`` = tasks x features (130 -> 8 x 8 for the paper)."""
+        params = self.get_params()
+        del params["domains"]
+        if self.rows is None and self.cols is None:
+            params["rows"], params["cols"] = lattice_shape(
+                len(scenario.tasks) * len(scenario.features))
+        return SelfOrganizingMap(**params)
+
+    def fit(self, scenario: Scenario | str | Path,
+            progress: Callable[[int, int], None] | None = None) -> SOCM:
+        """Learn the tasks of ``scenario`` and build the contextual map and domains."""
+        scenario = load_scenario(scenario)
+        self.scenario_ = scenario
+        self.map_ = self.make_map(scenario).fit(task_inputs(scenario), progress=progress)
+        return self._build()
+
+    def _build(self) -> SOCM:
+        """Contextual map and domains from the trained weights (section II.D)."""
+        X = task_inputs(self.scenario_)
+        W = self.map_.codebook_
+        self._wT = np.ascontiguousarray(W.T)
+        self._wsq = np.einsum("ud,ud->u", W, W)
+        self.task_bmus_ = self._best_units(X)
+        self.labels_ = contextual_labels(W, X)
+        self.domains_, self._robot_distances = robot_domains(
+            W, robot_inputs(self.scenario_), self.labels_, self.task_bmus_, self.domains)
+        return self
+
+    @property
+    def lattice_shape(self) -> tuple[int, int]:
+        self._check_fitted()
+        return self.map_.weights_.shape[:2]
+
+    def _check_fitted(self) -> None:
+        if not hasattr(self, "map_"):
+            raise NotFittedError("this SOCM is not fitted yet; call fit first")
+
+    def _best_units(self, Q: np.ndarray, attributes_only: bool = False) -> np.ndarray:
+        wT = self._wT[len(self.scenario_.tasks):] if attributes_only else self._wT
+        return _kernels.best_units(Q, wT, self._wsq, True)
+
+    # -- queries ----------------------------------------------------------------------
+    def query_vector(self, task: str | None = None, symbol: str | None = None,
+                     requires: Iterable[str] | Mapping[str, float] | None = None
+                     ) -> tuple[dict, np.ndarray, dict[str, float]]:
+        """The query, its unit input vector and the requirements it is judged on.
+
+        Exactly one of ``task`` (a learned task: symbol and attributes),
+        ``symbol`` (symbol code only) or ``requires`` (attribute code only).
+        """
+        self._check_fitted()
+        scn = self.scenario_
+        given = [k for k, v in (("task", task), ("symbol", symbol), ("requires", requires))
+                 if v is not None]
+        if len(given) != 1:
+            raise InputError("give exactly one of task, symbol or requires"
+                             + (f" (got {', '.join(given)})" if given else ""))
+        if task is not None:
+            i = task_index(scn, task)
+            return {"task": task}, task_inputs(scn)[i], dict(scn.tasks[i].requires)
+        if symbol is not None:
+            i = task_index(scn, symbol)
+            return {"symbol": symbol}, symbol_code(scn, symbol), dict(scn.tasks[i].requires)
+        weights = requirement_weights(scn, requires)
+        x = np.concatenate([np.zeros(len(scn.tasks)), attribute_code(scn, weights)])
+        return {"requires": weights}, normalize_rows(x), weights
+
+    def allocate(self, task: str | None = None, symbol: str | None = None,
+                 requires: Iterable[str] | Mapping[str, float] | None = None) -> Allocation:
+        """Allocate one query to the robot whose domain holds its BMU (section III)."""
+        query, x, requirements = self.query_vector(task, symbol, requires)
+        bmu = int(self._best_units(x[None, :])[0])
+        scn = self.scenario_
+        distances = self._robot_distances[bmu]
+        order = np.argsort(distances, kind="stable")
+        robot = scn.robots[int(self.domains_[bmu])]
+        covered, missing = split_coverage(requirements, robot.capabilities)
+        rows_cols = divmod(bmu, self.lattice_shape[1])
+        return Allocation(
+            query=query,
+            robot=robot.name,
+            bmu=(int(rows_cols[0]), int(rows_cols[1])),
+            nearest_task=scn.tasks[int(self.labels_[bmu])].id,
+            distance=float(np.linalg.norm(x - self.map_.codebook_[bmu])),
+            ranking=[{"robot": scn.robots[int(r)].name, "distance": float(distances[r])}
+                     for r in order],
+            requirements=requirements,
+            covered=covered,
+            missing=missing,
+            feasible=not missing,
+        )
+
+    def allocate_many(self, requires=None, task: Sequence[str] | None = None,
+                      symbol: Sequence[str] | None = None) -> BatchAllocation:
+        """Allocate many queries of one kind at once.
+
+        Parameters
+        ----------
+        requires : array of shape (n, n_features) or list of feature-name lists
+            Requirement-only queries, one row per query (weights in [0, 1]).
+        task, symbol : list of task ids
+            Learned-task or symbol-only queries.
+        """
+        self._check_fitted()
+        scn = self.scenario_
+        given = [k for k, v in (("requires", requires), ("task", task), ("symbol", symbol))
+                 if v is not None]
+        if len(given) != 1:
+            raise InputError("give exactly one of requires, task or symbol")
+        if requires is None:
+            idx = np.array([task_index(scn, t) for t in (task if task is not None else symbol)],
+                           dtype=np.int64)
+            inputs = task_inputs(scn) if task is not None else np.eye(len(scn.tasks),
+                                                                       self._wT.shape[0])
+            bmu = self._best_units(inputs[idx])
+        else:
+            bmu = self._best_units(self._requirement_rows(requires), attributes_only=True)
+            if bmu.size and bmu.min() < 0:
+                row = int(np.flatnonzero(bmu < 0)[0])
+                raise InputError(f"requires row {row} is all zeros: a query needs at least "
+                                 "one feature")
+        return BatchAllocation(robot=self.domains_[bmu], bmu=bmu)
+
+    def _requirement_rows(self, requires) -> np.ndarray:
+        scn = self.scenario_
+        n_features = len(scn.features)
+        if isinstance(requires, np.ndarray):
+            R = np.ascontiguousarray(requires, dtype=np.float64)
+        else:
+            R = np.array([attribute_code(scn, requirement_weights(scn, r)) for r in requires],
+                         dtype=np.float64).reshape(-1, n_features)
+        if R.ndim != 2 or R.shape[1] != n_features:
+            raise InputError(f"requires must have shape (n, {n_features}) (one column per "
+                             f"feature), got {R.shape}")
+        if R.size and not (np.isfinite(R).all() and R.min() >= 0 and R.max() <= 1):
+            raise InputError("requires weights must be finite and in [0, 1]")
+        return R
+
+    # -- files ------------------------------------------------------------------------
+    def save(self, path: str | Path) -> None:
+        """Write the model to one ``.npz`` file (no pickle); see :mod:`socm.modelfile`."""
+        from .modelfile import save_model
+
+        save_model(self, path)
+
+    @classmethod
+    def load(cls, path: str | Path) -> SOCM:
+        """Read a model written by :meth:`save`."""
+        from .modelfile import load_model
+
+        return load_model(path)

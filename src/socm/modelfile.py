@@ -1,0 +1,117 @@
+"""Model files: one ``.npz`` archive of plain arrays, never pickle.
+
+Members: ``format`` (the string ``"socm-model"``), ``version``, ``weights``
+(rows, cols, dim), ``qe_history``, ``params`` (JSON of the hyperparameters)
+and ``scenario`` (JSON of the scenario). Strings are stored as NumPy unicode
+arrays, which load with ``allow_pickle=False``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+import zipfile
+from contextlib import contextmanager
+from pathlib import Path
+
+import numpy as np
+
+from .errors import InputError, ModelFileError, ScenarioError
+from .scenario import validate_scenario
+
+__all__ = ["FORMAT", "VERSION", "atomic_path", "load_model", "save_model"]
+
+FORMAT = "socm-model"
+VERSION = 1
+_MEMBERS = ("format", "version", "weights", "qe_history", "params", "scenario")
+
+
+@contextmanager
+def atomic_path(path: str | Path):
+    """Yield a temporary path beside ``path``; move it into place only on success.
+
+    A failure leaves nothing behind: no partial output file.
+    """
+    path = Path(path)
+    if not path.parent.is_dir():
+        raise InputError(f"{path}: directory '{path.parent}' does not exist")
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=path.suffix, dir=path.parent)
+    os.close(fd)
+    try:
+        yield Path(tmp)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+def _arrays(model) -> dict[str, np.ndarray]:
+    return {
+        "format": np.array(FORMAT),
+        "version": np.array(VERSION),
+        "weights": model.map_.weights_,
+        "qe_history": model.map_.qe_history_,
+        "params": np.array(json.dumps(model.get_params(), sort_keys=True)),
+        "scenario": np.array(model.scenario_.to_json()),
+    }
+
+
+def save_model(model, path: str | Path) -> None:
+    """Write a fitted :class:`~socm.SOCM`; same model, same bytes."""
+    model._check_fitted()
+    if model.random_state is not None and not isinstance(model.random_state, int):
+        raise InputError("only models seeded with an integer (or None) can be saved")
+    arrays = _arrays(model)
+    with atomic_path(path) as tmp, open(tmp, "wb") as fh:
+        np.savez_compressed(fh, **arrays)
+
+
+def _read_members(path: Path) -> dict[str, np.ndarray]:
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            missing = [m for m in _MEMBERS if m not in data.files]
+            if "format" in missing or (not missing and str(data["format"]) != FORMAT):
+                raise ModelFileError(f"{path}: not a socm model file (it has no socm "
+                                     "'format' member)")
+            if missing:
+                raise ModelFileError(f"{path}: damaged socm model file (missing "
+                                     f"{', '.join(missing)})")
+            return {m: data[m] for m in _MEMBERS}
+    except ModelFileError:
+        raise
+    except FileNotFoundError:
+        raise ModelFileError(f"{path}: no such model file") from None
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile, KeyError) as exc:
+        reason = str(exc).splitlines()[0] if str(exc) else exc.__class__.__name__
+        raise ModelFileError(f"{path}: not a readable socm model file ({reason})") from None
+
+
+def load_model(path: str | Path):
+    """Read a model written by :func:`save_model`; a wrong file is one clear error."""
+    from .model import SOCM
+
+    path = Path(path)
+    m = _read_members(path)
+    version = int(m["version"])
+    if version != VERSION:
+        raise ModelFileError(f"{path}: model file version {version} is not supported by this "
+                             f"socm (reads version {VERSION}); retrain with 'socm train'")
+    try:
+        params = json.loads(str(m["params"]))
+        scenario = validate_scenario(json.loads(str(m["scenario"])), f"{path}:scenario")
+        model = SOCM(**params)
+    except (json.JSONDecodeError, TypeError, ScenarioError) as exc:
+        raise ModelFileError(f"{path}: damaged socm model file ({exc})") from None
+    weights = np.asarray(m["weights"], dtype=np.float64)
+    dim = len(scenario.tasks) + len(scenario.features)
+    if weights.ndim != 3 or weights.shape[2] != dim or not np.isfinite(weights).all():
+        raise ModelFileError(f"{path}: damaged socm model file (weights of shape "
+                             f"{weights.shape} do not fit the scenario's {dim} dimensions)")
+    som = model.make_map(scenario)
+    som.weights_ = weights
+    som.qe_history_ = np.asarray(m["qe_history"], dtype=np.float64)
+    som.n_features_in_ = dim
+    model.scenario_ = scenario
+    model.map_ = som
+    return model._build()

@@ -1,0 +1,293 @@
+"""The Kohonen map of the paper (section II.A-C, equations 1 and 3-10).
+
+:class:`SelfOrganizingMap` is a general online SOM with the paper's schedules,
+written to the scikit-learn estimator contract (parameters stored untouched by
+the constructor, ``fit`` returns ``self``, fitted attributes end in ``_``)
+without importing scikit-learn.
+"""
+
+from __future__ import annotations
+
+import inspect
+import math
+from collections.abc import Callable
+
+import numpy as np
+
+from . import _kernels
+
+__all__ = [
+    "NotFittedError",
+    "SelfOrganizingMap",
+    "lattice_shape",
+    "learning_rate",
+    "neighborhood",
+    "sigma",
+    "tau1",
+]
+
+
+def lattice_shape(observations: int) -> tuple[int, int]:
+    """Square lattice from the sizing rule ``M = 5 sqrt(Obs)`` (eq. 1), rounded up.
+
+    For the paper, ``Obs`` = 10 tasks x 13 features = 130, ``M`` ~ 57 units,
+    rounded up to the square 8 x 8 = 64.
+    """
+    if observations < 1:
+        raise ValueError(f"observations must be >= 1, got {observations}")
+    side = math.ceil(math.sqrt(5.0 * math.sqrt(observations)))
+    return side, side
+
+
+def tau1(iterations: int, sigma0: float) -> float:
+    """Time constant of the neighbourhood radius, ``tau1 = N / log(sigma0)`` (eq. 7)."""
+    return iterations / math.log(sigma0)
+
+
+def sigma(n, iterations: int, sigma0: float):
+    """Neighbourhood radius ``sigma(n) = sigma0 exp(-n / tau1)`` (eq. 6)."""
+    return sigma0 * np.exp(-np.asarray(n, dtype=float) / tau1(iterations, sigma0))
+
+
+def learning_rate(n, iterations: int, eta0: float):
+    """Learning rate ``eta(n) = eta0 exp(-n / tau2)`` with ``tau2 = N`` (eq. 9)."""
+    return eta0 * np.exp(-np.asarray(n, dtype=float) / iterations)
+
+
+def neighborhood(rows: int, cols: int, bmu: tuple[int, int], radius: float) -> np.ndarray:
+    """Gaussian neighbourhood ``h = exp(-d^2 / (2 sigma^2))`` on the lattice (eqs. 4-5).
+
+    ``d^2 = ||r_j - r_i||^2`` is the squared distance between unit positions
+    (row, column) and the BMU's position.
+    """
+    r, c = np.indices((rows, cols))
+    d2 = (r - bmu[0]) ** 2 + (c - bmu[1]) ** 2  # eq. 5
+    return np.exp(-d2 / (2.0 * radius**2))  # eq. 4
+
+
+class NotFittedError(ValueError, AttributeError):
+    """A method that needs a fitted map was called before ``fit``."""
+
+
+def _as_matrix(X, name: str = "X") -> np.ndarray:
+    """Validate a 2-D finite float matrix at the boundary (scikit-learn's wording)."""
+    if hasattr(X, "toarray") or type(X).__module__.startswith("scipy.sparse"):
+        raise TypeError("sparse input is not supported; pass a dense array (X.toarray())")
+    if np.iscomplexobj(X):
+        raise ValueError("Complex data not supported")
+    X = np.asarray(X, dtype=np.float64)
+    if X.ndim != 2:
+        raise ValueError(f"Expected 2D array, got {X.ndim}D array instead: {name} must have "
+                         "shape (n_samples, n_features); reshape a single sample with "
+                         "X.reshape(1, -1)")
+    if X.shape[0] < 1:
+        raise ValueError(f"Found array with 0 sample(s) (shape={X.shape}) while a minimum of "
+                         "1 is required.")
+    if X.shape[1] < 1:
+        raise ValueError(f"Found array with 0 feature(s) (shape={X.shape}) while a minimum of "
+                         "1 is required.")
+    if not np.isfinite(X).all():
+        raise ValueError(f"Input {name} contains NaN or infinity.")
+    return np.ascontiguousarray(X)
+
+
+class SelfOrganizingMap:
+    """Online Kohonen map with the paper's schedules.
+
+    Parameters
+    ----------
+    rows, cols : int or None
+        Lattice size. ``None`` sizes a square lattice from ``n_samples x
+        n_features`` observations by eq. 1 (8 x 8 for the paper's 10 x 13).
+    iterations : int
+        ``N``, the number of online updates (one random input each).
+    sigma0 : float
+        Initial neighbourhood radius (> 1, since ``tau1 = N / log(sigma0)``).
+    eta0 : float
+        Initial learning rate, in (0, 1].
+    qe_interval : int
+        Record the quantization error every ``qe_interval`` iterations (and
+        after the last); 0 records nothing.
+    random_state : int, numpy.random.Generator or None
+        Seed of the generator that draws the initial weights and the input order.
+
+    Attributes
+    ----------
+    weights_ : ndarray of shape (rows, cols, n_features)
+    qe_history_ : ndarray
+        Quantization error (eq. 10) after iterations ``qe_interval``,
+        ``2 qe_interval``, ..., and ``N``.
+    n_features_in_ : int
+    """
+
+    def __init__(self, rows=None, cols=None, iterations=2000, sigma0=5.0, eta0=0.1,
+                 qe_interval=50, random_state=None):
+        self.rows = rows
+        self.cols = cols
+        self.iterations = iterations
+        self.sigma0 = sigma0
+        self.eta0 = eta0
+        self.qe_interval = qe_interval
+        self.random_state = random_state
+
+    # -- scikit-learn parameter protocol ------------------------------------------------
+    @classmethod
+    def _param_names(cls) -> list[str]:
+        return [p for p in inspect.signature(cls.__init__).parameters if p != "self"]
+
+    def get_params(self, deep: bool = True) -> dict:
+        return {name: getattr(self, name) for name in self._param_names()}
+
+    def set_params(self, **params) -> SelfOrganizingMap:
+        valid = self._param_names()
+        for name, value in params.items():
+            if name not in valid:
+                raise ValueError(f"Invalid parameter {name!r} for {type(self).__name__}; "
+                                 f"valid parameters: {', '.join(valid)}")
+            setattr(self, name, value)
+        return self
+
+    def __repr__(self) -> str:
+        args = ", ".join(f"{k}={v!r}" for k, v in self.get_params().items())
+        return f"{type(self).__name__}({args})"
+
+    def __sklearn_tags__(self):
+        # Only scikit-learn's own tooling calls this, so the import stays optional.
+        from sklearn.utils import Tags, TargetTags, TransformerTags
+
+        return Tags(estimator_type=None, target_tags=TargetTags(required=False),
+                    transformer_tags=TransformerTags())
+
+    def __sklearn_is_fitted__(self) -> bool:
+        return hasattr(self, "weights_")
+
+    # -- training ----------------------------------------------------------------------
+    def _check_params(self, n_samples: int, n_features: int) -> tuple[int, int]:
+        if (self.rows is None) != (self.cols is None):
+            raise ValueError("give both rows and cols, or neither (to size the lattice by eq. 1)")
+        if self.rows is None:
+            rows, cols = lattice_shape(n_samples * n_features)
+        else:
+            rows, cols = self.rows, self.cols
+        for name, value, low in (("rows", rows, 1), ("cols", cols, 1),
+                                 ("iterations", self.iterations, 1),
+                                 ("qe_interval", self.qe_interval, 0)):
+            if not isinstance(value, int | np.integer) or isinstance(value, bool) or value < low:
+                raise ValueError(f"{name} must be an integer >= {low}, got {value!r}")
+        if not (isinstance(self.sigma0, int | float) and math.isfinite(self.sigma0)
+                and self.sigma0 > 1):
+            raise ValueError(f"sigma0 must be a number > 1 (tau1 = N / log(sigma0)), "
+                             f"got {self.sigma0!r}")
+        if not (isinstance(self.eta0, int | float) and 0 < self.eta0 <= 1):
+            raise ValueError(f"eta0 must be a number in (0, 1], got {self.eta0!r}")
+        return int(rows), int(cols)
+
+    def initial_state(self, n_samples: int, n_features: int) -> tuple[np.ndarray, np.ndarray]:
+        """The weights and input order that ``fit`` draws from ``random_state``.
+
+        Weights are uniform in [0, 1) (section II.A); the order holds one
+        uniformly random input index per iteration.
+        """
+        rows, cols = self._check_params(n_samples, n_features)
+        rng = np.random.default_rng(self.random_state)
+        weights = rng.random((rows, cols, n_features))
+        order = rng.integers(0, n_samples, size=self.iterations)
+        return weights, order
+
+    def fit(self, X, y=None, initial_weights=None, order=None,
+            progress: Callable[[int, int], None] | None = None) -> SelfOrganizingMap:
+        """Train online for ``iterations`` steps.
+
+        Parameters
+        ----------
+        X : array-like of shape (n_samples, n_features)
+        y : ignored
+        initial_weights : array of shape (rows, cols, n_features), optional
+            Start from these weights instead of drawing them.
+        order : sequence of int, optional
+            The input index used at each iteration (length ``iterations``),
+            instead of drawing it; with ``initial_weights`` this fixes the run
+            completely, for cross-checks against another implementation.
+        progress : callable(done, total), optional
+            Called as training advances (for progress bars).
+        """
+        X = _as_matrix(X)
+        n_samples, n_features = X.shape
+        weights, drawn = self.initial_state(n_samples, n_features)
+        if initial_weights is not None:
+            initial_weights = np.asarray(initial_weights, dtype=np.float64)
+            if initial_weights.shape != weights.shape:
+                raise ValueError(f"initial_weights must have shape {weights.shape}, "
+                                 f"got {initial_weights.shape}")
+            weights = initial_weights
+        if order is not None:
+            order = np.asarray(order)
+            if (order.shape != drawn.shape or not np.issubdtype(order.dtype, np.integer)
+                    or order.min() < 0 or order.max() >= n_samples):
+                raise ValueError(f"order must hold {self.iterations} integer indices in "
+                                 f"[0, {n_samples})")
+            drawn = order
+        rows, cols = weights.shape[:2]
+        N = self.iterations
+        wT = np.ascontiguousarray(weights.reshape(rows * cols, n_features).T)
+        interval = self.qe_interval
+        qe = np.empty(math.ceil(N / interval) if interval else 0)
+        order = np.ascontiguousarray(drawn, dtype=np.int64)
+        t1 = tau1(N, float(self.sigma0))
+        chunk = N if progress is None else max(1, N // 100)
+        for start in range(0, N, chunk):
+            stop = min(N, start + chunk)
+            _kernels.train_online(wT, rows, cols, X, order, start, stop, N,
+                                  float(self.sigma0), float(self.eta0), t1, interval, qe)
+            if progress is not None:
+                progress(stop, N)
+        self.weights_ = np.ascontiguousarray(wT.T).reshape(rows, cols, n_features)
+        self.qe_history_ = qe
+        self.n_features_in_ = n_features
+        return self
+
+    # -- using a fitted map ------------------------------------------------------------
+    def _fitted_matrix(self, X) -> np.ndarray:
+        if not hasattr(self, "weights_"):
+            raise NotFittedError(f"this {type(self).__name__} is not fitted yet; call fit first")
+        X = _as_matrix(X)
+        if X.shape[1] != self.n_features_in_:
+            raise ValueError(f"X has {X.shape[1]} features, but {type(self).__name__} is "
+                             f"expecting {self.n_features_in_} features as input")
+        return X
+
+    @property
+    def codebook_(self) -> np.ndarray:
+        """The weights as a (units, n_features) matrix, units in row-major order."""
+        return self.weights_.reshape(-1, self.weights_.shape[-1])
+
+    def transform(self, X) -> np.ndarray:
+        """Euclidean distance of each sample to every unit, shape (n_samples, units)."""
+        X = self._fitted_matrix(X)
+        diff = X[:, None, :] - self.codebook_[None, :, :]
+        return np.sqrt(np.einsum("nud,nud->nu", diff, diff))
+
+    def fit_transform(self, X, y=None, **fit_params) -> np.ndarray:
+        return self.fit(X, **fit_params).transform(X)
+
+    def predict(self, X) -> np.ndarray:
+        """Flat (row-major) index of each sample's best-matching unit (eq. 3)."""
+        X = self._fitted_matrix(X)
+        W = self.codebook_
+        return _kernels.best_units(X, np.ascontiguousarray(W.T), np.einsum("ud,ud->u", W, W),
+                                   False)
+
+    def quantization_error(self, X) -> float:
+        """Mean distance of the samples to their BMU weights (eq. 10)."""
+        X = self._fitted_matrix(X)
+        return float(_kernels.mean_quantization_error(np.ascontiguousarray(self.codebook_.T), X))
+
+    def topographic_error(self, X) -> float:
+        """Share of samples whose two best units are not lattice neighbours (8-neighbourhood)."""
+        d = self.transform(X)
+        if d.shape[1] < 2:
+            return float("nan")
+        best2 = np.argsort(d, axis=1, kind="stable")[:, :2]
+        r, c = np.divmod(best2, self.weights_.shape[1])
+        apart = np.maximum(np.abs(r[:, 0] - r[:, 1]), np.abs(c[:, 0] - c[:, 1])) > 1
+        return float(apart.mean())
