@@ -110,37 +110,55 @@ def train_online(wT, rows, cols, X, order, start, stop, n_total, sigma0, eta0, t
                 _sq_distances(wT, X[order[n + 1]], d)
 
 
+@njit(cache=True, nogil=True)
+def _best_units_rows(Q, wT, wsq, normalize, out, start, stop, acc):
+    """BMUs of rows ``start..stop-1`` of ``Q`` into ``out`` (``acc``: scratch of size units)."""
+    dim = Q.shape[1]
+    for i in range(start, stop):
+        scale = 1.0
+        if normalize:
+            norm = 0.0
+            for k in range(dim):
+                norm += Q[i, k] * Q[i, k]
+            if norm == 0.0:
+                out[i] = -1
+                continue
+            scale = 1.0 / math.sqrt(norm)
+        acc[:] = wsq
+        for k in range(dim):
+            qk = -2.0 * scale * Q[i, k]
+            if qk != 0.0:
+                for u in range(acc.shape[0]):
+                    acc[u] += qk * wT[k, u]
+        out[i] = _argmin(acc)
+
+
 @njit(cache=True, nogil=True, parallel=True)
+def _best_units_parallel(Q, wT, wsq, normalize):
+    n = Q.shape[0]
+    out = np.empty(n, dtype=np.int64)
+    for b in prange((n + _BLOCK - 1) // _BLOCK):  # one scratch buffer per block
+        _best_units_rows(Q, wT, wsq, normalize, out, b * _BLOCK, min(n, (b + 1) * _BLOCK),
+                         np.empty(wT.shape[1]))
+    return out
+
+
+@njit(cache=True, nogil=True)
+def _best_units_serial(Q, wT, wsq, normalize):
+    out = np.empty(Q.shape[0], dtype=np.int64)
+    _best_units_rows(Q, wT, wsq, normalize, out, 0, Q.shape[0], np.empty(wT.shape[1]))
+    return out
+
+
 def best_units(Q, wT, wsq, normalize):
-    """Flat BMU index of each row of ``Q`` against the weights ``wT``.
+    """Flat BMU index of each row of ``Q`` against the weights ``wT`` (eq. 3).
 
     ``wT`` may be a slice of the weight dimensions (the attribute part, for
     requirement-only queries whose symbol code is zero), while ``wsq`` holds the
     full squared norms, so ``wsq[u] - 2 q.w_u`` orders units as the full
-    Euclidean distance does (eq. 3). With ``normalize`` each row is first scaled
-    to unit length; an all-zero row gets -1.
+    Euclidean distance does. With ``normalize`` each row is first scaled to unit
+    length; an all-zero row gets -1. Ties go to the lowest index. Large batches
+    run on all cores.
     """
-    n, dim = Q.shape
-    units = wT.shape[1]
-    out = np.empty(n, dtype=np.int64)
-    n_blocks = (n + _BLOCK - 1) // _BLOCK
-    for b in prange(n_blocks):  # one scratch buffer per block, not per query
-        acc = np.empty(units)
-        for i in range(b * _BLOCK, min(n, (b + 1) * _BLOCK)):
-            scale = 1.0
-            if normalize:
-                norm = 0.0
-                for k in range(dim):
-                    norm += Q[i, k] * Q[i, k]
-                if norm == 0.0:
-                    out[i] = -1
-                    continue
-                scale = 1.0 / math.sqrt(norm)
-            acc[:] = wsq
-            for k in range(dim):
-                qk = -2.0 * scale * Q[i, k]
-                if qk != 0.0:
-                    for u in range(units):
-                        acc[u] += qk * wT[k, u]
-            out[i] = _argmin(acc)
-    return out
+    kernel = _best_units_parallel if Q.shape[0] >= 8 * _BLOCK else _best_units_serial
+    return kernel(Q, wT, wsq, normalize)

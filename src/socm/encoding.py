@@ -34,8 +34,18 @@ __all__ = [
 def normalize_rows(X: np.ndarray) -> np.ndarray:
     """Scale each row to unit Euclidean length; zero rows stay zero."""
     X = np.asarray(X, dtype=np.float64)
-    norms = np.linalg.norm(X, axis=-1, keepdims=True)
-    return np.divide(X, norms, out=np.zeros_like(X), where=norms > 0)
+    with np.errstate(over="ignore"):
+        norms = np.linalg.norm(X, axis=-1, keepdims=True)
+    out = np.divide(X, norms, out=np.zeros_like(X), where=norms > 0)
+    # A nonzero finite row whose sum of squares under- or overflowed (norm below
+    # ~1e-154 or above ~1e154): scale it by its largest entry first.
+    bad = ((X != 0).any(axis=-1, keepdims=True) & np.isfinite(X).all(axis=-1, keepdims=True)
+           & ~((norms >= 1e-150) & (norms <= 1e150)))
+    if bad.any():
+        peak = np.max(np.abs(X), axis=-1, keepdims=True)
+        scaled = np.divide(X, peak, out=np.zeros_like(X), where=bad)
+        out = np.where(bad, normalize_rows(scaled), out)
+    return out
 
 
 def _weights_matrix(scenario: Scenario, sets: Sequence[Mapping[str, float]]) -> np.ndarray:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
 
@@ -86,13 +87,14 @@ class SOCM:
             progress: Callable[[int, int], None] | None = None) -> SOCM:
         """Learn the tasks of ``scenario`` and build the contextual map and domains."""
         scenario = load_scenario(scenario)
+        X = task_inputs(scenario)
         self.scenario_ = scenario
-        self.map_ = self.make_map(scenario).fit(task_inputs(scenario), progress=progress)
-        return self._build()
+        self.map_ = self.make_map(scenario).fit(X, progress=progress)
+        return self._build(X)
 
-    def _build(self) -> SOCM:
+    def _build(self, X: np.ndarray | None = None) -> SOCM:
         """Contextual map and domains from the trained weights (section II.D)."""
-        X = task_inputs(self.scenario_)
+        X = self._task_inputs = task_inputs(self.scenario_) if X is None else X
         W = self.map_.codebook_
         self._wT = np.ascontiguousarray(W.T)
         self._wsq = np.einsum("ud,ud->u", W, W)
@@ -101,6 +103,13 @@ class SOCM:
         self.domains_, self._robot_distances = robot_domains(
             W, robot_inputs(self.scenario_), self.labels_, self.task_bmus_, self.domains)
         return self
+
+    def with_domains(self, mode: DomainMode) -> SOCM:
+        """A copy of this fitted model with its domains rebuilt in another mode."""
+        self._check_fitted()
+        other = copy.copy(self)
+        other.domains = mode
+        return other._build()
 
     @property
     def lattice_shape(self) -> tuple[int, int]:
@@ -133,7 +142,7 @@ class SOCM:
                              + (f" (got {', '.join(given)})" if given else ""))
         if task is not None:
             i = task_index(scn, task)
-            return {"task": task}, task_inputs(scn)[i], dict(scn.tasks[i].requires)
+            return {"task": task}, self._task_inputs[i], dict(scn.tasks[i].requires)
         if symbol is not None:
             i = task_index(scn, symbol)
             return {"symbol": symbol}, symbol_code(scn, symbol), dict(scn.tasks[i].requires)
@@ -186,11 +195,13 @@ class SOCM:
         if requires is None:
             idx = np.array([task_index(scn, t) for t in (task if task is not None else symbol)],
                            dtype=np.int64)
-            inputs = task_inputs(scn) if task is not None else np.eye(len(scn.tasks),
+            inputs = self._task_inputs if task is not None else np.eye(len(scn.tasks),
                                                                        self._wT.shape[0])
             bmu = self._best_units(inputs[idx])
         else:
-            bmu = self._best_units(self._requirement_rows(requires), attributes_only=True)
+            # Normalised here exactly as `allocate` does, so both give the same BMUs.
+            bmu = self._best_units(normalize_rows(self._requirement_rows(requires)),
+                                   attributes_only=True)
             if bmu.size and bmu.min() < 0:
                 row = int(np.flatnonzero(bmu < 0)[0])
                 raise InputError(f"requires row {row} is all zeros: a query needs at least "

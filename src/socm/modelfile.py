@@ -12,6 +12,7 @@ import json
 import os
 import tempfile
 import zipfile
+import zlib
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -69,7 +70,11 @@ def save_model(model, path: str | Path) -> None:
 
 def _read_members(path: Path) -> dict[str, np.ndarray]:
     try:
-        with np.load(path, allow_pickle=False) as data:
+        loaded = np.load(path, allow_pickle=False)
+        if not isinstance(loaded, np.lib.npyio.NpzFile):  # a bare .npy array
+            raise ModelFileError(f"{path}: not a socm model file (a single array, not an "
+                                 ".npz archive)")
+        with loaded as data:
             missing = [m for m in _MEMBERS if m not in data.files]
             if "format" in missing or (not missing and str(data["format"]) != FORMAT):
                 raise ModelFileError(f"{path}: not a socm model file (it has no socm "
@@ -82,7 +87,7 @@ def _read_members(path: Path) -> dict[str, np.ndarray]:
         raise
     except FileNotFoundError:
         raise ModelFileError(f"{path}: no such model file") from None
-    except (OSError, ValueError, EOFError, zipfile.BadZipFile, KeyError) as exc:
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile, KeyError, zlib.error) as exc:
         reason = str(exc).splitlines()[0] if str(exc) else exc.__class__.__name__
         raise ModelFileError(f"{path}: not a readable socm model file ({reason})") from None
 

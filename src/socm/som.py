@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import inspect
 import math
+import sys
 from collections.abc import Callable
 
 import numpy as np
@@ -66,20 +67,47 @@ def neighborhood(rows: int, cols: int, bmu: tuple[int, int], radius: float) -> n
 
 
 class NotFittedError(ValueError, AttributeError):
-    """A method that needs a fitted map was called before ``fit``."""
+    """A method that needs a fitted map was called before ``fit``.
+
+    When scikit-learn is loaded, the error raised is also an instance of
+    ``sklearn.exceptions.NotFittedError`` (see :func:`_not_fitted`).
+    """
+
+
+_SKLEARN_NOT_FITTED: dict[type, type] = {}
+
+
+def _not_fitted(message: str) -> NotFittedError:
+    """A :class:`NotFittedError`, also scikit-learn's when scikit-learn is loaded.
+
+    scikit-learn is never imported here: if it is not in ``sys.modules``,
+    nothing can be catching its exception class.
+    """
+    sk = sys.modules.get("sklearn.exceptions")
+    base = getattr(sk, "NotFittedError", None)
+    if base is None or issubclass(NotFittedError, base):
+        return NotFittedError(message)
+    both = _SKLEARN_NOT_FITTED.get(base)
+    if both is None:
+        both = type("NotFittedError", (NotFittedError, base),
+                    {"__module__": __name__, "__qualname__": "NotFittedError"})
+        _SKLEARN_NOT_FITTED[base] = both
+    return both(message)
 
 
 def _as_matrix(X, name: str = "X") -> np.ndarray:
     """Validate a 2-D finite float matrix at the boundary (scikit-learn's wording)."""
     if hasattr(X, "toarray") or type(X).__module__.startswith("scipy.sparse"):
         raise TypeError("sparse input is not supported; pass a dense array (X.toarray())")
+    X = np.asarray(X)  # first, so array-likes never meet NumPy functions directly
     if np.iscomplexobj(X):
         raise ValueError("Complex data not supported")
-    X = np.asarray(X, dtype=np.float64)
+    X = X.astype(np.float64, copy=False)
     if X.ndim != 2:
         raise ValueError(f"Expected 2D array, got {X.ndim}D array instead: {name} must have "
-                         "shape (n_samples, n_features); reshape a single sample with "
-                         "X.reshape(1, -1)")
+                         "shape (n_samples, n_features). Reshape your data with "
+                         "X.reshape(-1, 1) for a single feature or X.reshape(1, -1) for a "
+                         "single sample")
     if X.shape[0] < 1:
         raise ValueError(f"Found array with 0 sample(s) (shape={X.shape}) while a minimum of "
                          "1 is required.")
@@ -249,7 +277,7 @@ class SelfOrganizingMap:
     # -- using a fitted map ------------------------------------------------------------
     def _fitted_matrix(self, X) -> np.ndarray:
         if not hasattr(self, "weights_"):
-            raise NotFittedError(f"this {type(self).__name__} is not fitted yet; call fit first")
+            raise _not_fitted(f"this {type(self).__name__} is not fitted yet; call fit first")
         X = _as_matrix(X)
         if X.shape[1] != self.n_features_in_:
             raise ValueError(f"X has {X.shape[1]} features, but {type(self).__name__} is "

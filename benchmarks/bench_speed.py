@@ -1,0 +1,100 @@
+"""Speed of the SOCM against the paper's figures and MiniSom, measured in one run.
+
+Run:  python benchmarks/bench_speed.py [--repeat 101]
+
+Prints, each as a median over repeated runs after one warm-up:
+- training the paper configuration (8 x 8, N = 2000, sigma0 = 5, eta0 = 0.1,
+  the default QE recording), and MiniSom 2.3.6's online training with the same
+  schedules on the same inputs, and their ratio;
+- the first training in a fresh process (import + compiled-code cache load);
+- allocations per second through ``allocate_many`` on 5,000,000 requirement
+  rows (a NumPy array), and the single ``allocate`` call.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+from socm import SOCM, load_scenario
+from socm.encoding import task_inputs
+from socm.som import tau1
+
+PAPER_TRAIN_S = 21.204
+PAPER_ALLOC_S = 0.009
+
+
+def median_seconds(fn, repeat: int) -> float:
+    fn()  # warm-up
+    times = []
+    for _ in range(repeat):
+        start = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - start)
+    return float(np.median(times))
+
+
+def minisom_online(X: np.ndarray, seed: int, iterations: int = 2000):
+    """MiniSom with the paper's schedules (eqs. 6-9), trained online."""
+    from minisom import MiniSom
+
+    t1 = tau1(iterations, 5.0)
+    som = MiniSom(8, 8, X.shape[1], sigma=5.0, learning_rate=0.1, random_seed=seed,
+                  decay_function=lambda lr, t, n: lr * math.exp(-t / n))
+    som._sigma_decay_function = lambda s, t, n: s * math.exp(-t / t1)
+    som.train(X, iterations, random_order=True)
+    return som
+
+
+def fresh_process_first_fit() -> float:
+    code = ("import time; t = time.perf_counter(); import socm; "
+            "socm.SOCM(random_state=0).fit('paper'); print(time.perf_counter() - t)")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          check=True)
+    return float(done.stdout.strip())
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeat", type=int, default=101)
+    parser.add_argument("--rows", type=int, default=5_000_000)
+    args = parser.parse_args()
+
+    scenario = load_scenario("paper")
+    X = task_inputs(scenario)
+    seeds = iter(range(10**9))
+    ours = median_seconds(lambda: SOCM(random_state=next(seeds)).fit(scenario), args.repeat)
+    print(f"train paper config (SOCM.fit, 8x8, N=2000): median {ours * 1e3:.3f} ms "
+          f"(target <= 1.5 ms; paper {PAPER_TRAIN_S} s, {PAPER_TRAIN_S / ours:,.0f}x)")
+    try:
+        theirs = median_seconds(lambda: minisom_online(X, next(seeds)),
+                                max(5, args.repeat // 10))
+    except ImportError:
+        print("MiniSom is not installed (pip install MiniSom==2.3.6): ratio skipped")
+    else:
+        print(f"MiniSom 2.3.6 online, same schedules: median {theirs * 1e3:.2f} ms; "
+              f"ratio MiniSom / socm = {theirs / ours:.1f}x (target >= 25x)")
+    fresh = [fresh_process_first_fit() for _ in range(3)]
+    print(f"fresh process, import + first fit (compiled code from cache): median "
+          f"{np.median(fresh):.3f} s")
+
+    model = SOCM(random_state=0).fit(scenario)
+    rng = np.random.default_rng(0)
+    R = (rng.random((args.rows, len(scenario.features))) < 0.4).astype(np.float64)
+    R[R.sum(axis=1) == 0, 0] = 1.0
+    batch = median_seconds(lambda: model.allocate_many(requires=R), 5)
+    rate = args.rows / batch
+    print(f"allocate_many, {args.rows:,} requirement rows: median {batch:.3f} s = "
+          f"{rate / 1e6:.2f} M allocations/s (target >= 5 M/s)")
+    single = median_seconds(lambda: model.allocate(task="Door"), args.repeat * 10)
+    print(f"allocate(task='Door'): median {single * 1e6:.1f} us "
+          f"(paper {PAPER_ALLOC_S} s, {PAPER_ALLOC_S / single:,.0f}x)")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,315 @@
+"""The ``socm`` command line: a thin layer over the library.
+
+Exit codes: 0 success, 2 bad input or usage (one line on stderr), 1 an
+unexpected failure (a bug: one line, and the traceback with ``SOCM_DEBUG=1``).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+import time
+import traceback
+import warnings
+from enum import Enum
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.console import Console
+from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+from rich.table import Table
+
+from .errors import InputError
+from .model import SOCM
+from .scenario import BUILTIN, load_scenario
+
+app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
+                  rich_markup_mode=None,
+                  help="Task allocation for heterogeneous robots with a Self-Organizing "
+                       "Contextual Map.")
+out = Console(highlight=False, soft_wrap=True, markup=False)
+err = Console(stderr=True, highlight=False, soft_wrap=True, markup=False)
+
+# Training below this many weight updates (iterations x units x dims) is too quick
+# for a progress bar to help.
+_PROGRESS_WORK = 50_000_000
+
+
+def _progress(description: str, show: bool):
+    """A rich progress bar (or nothing) and the callback that drives it."""
+    if not show:
+        return None, None
+    bar = Progress(TextColumn("{task.description}"), BarColumn(), TextColumn("{task.percentage:>3.0f}%"),
+                   TimeRemainingColumn(), console=err, transient=True)
+    task = bar.add_task(description, total=1)
+
+    def advance(done: int, total: int) -> None:
+        bar.update(task, completed=done, total=total)
+
+    return bar, advance
+
+
+def _parse_requires(text: str) -> dict[str, float]:
+    """``"Fast, Aquatic"`` or ``"Fast=0.5, Aquatic"`` -> feature weights."""
+    weights: dict[str, float] = {}
+    for item in text.split(","):
+        name, sep, value = item.partition("=")
+        name = name.strip()
+        if not name:
+            raise InputError(f"--requires {text!r}: empty feature name (separate features "
+                             "with commas)")
+        try:
+            weights[name] = float(value) if sep else 1.0
+        except ValueError:
+            raise InputError(f"--requires: weight of '{name}' must be a number in (0, 1], "
+                             f"got {value.strip()!r}") from None
+    return weights
+
+
+def _query(task: str | None, symbol: str | None, requires: str | None) -> dict:
+    given = {k: v for k, v in (("task", task), ("symbol", symbol), ("requires", requires))
+             if v is not None}
+    if len(given) != 1:
+        raise InputError("give exactly one of --task, --symbol or --requires")
+    if requires is not None:
+        given["requires"] = _parse_requires(requires)
+    return given
+
+
+def _model_path(path: Path) -> Path:
+    if path.suffix != ".npz":
+        raise typer.BadParameter(f"model files end in .npz, got '{path}'",
+                                 param_hint="'-o' / '--output'")
+    return path
+
+
+class Domains(str, Enum):
+    unit = "unit"
+    task = "task"
+
+
+def _above(low: float):
+    """An option callback that rejects values <= ``low``."""
+
+    def check(value: float) -> float:
+        if value <= low:
+            raise typer.BadParameter(f"must be greater than {low}, got {value}")
+        return value
+
+    return check
+
+
+TaskOpt = Annotated[str | None, typer.Option("--task", help="A learned task id (symbol + "
+                                             "attributes).")]
+SymbolOpt = Annotated[str | None, typer.Option("--symbol", help="A task id, symbol code only.")]
+RequiresOpt = Annotated[str | None, typer.Option(
+    "--requires", help='Comma-separated features, e.g. "Fast,Battery >3h,Aquatic"; '
+                       '"Feature=0.5" gives a weight.')]
+
+
+@app.command("scenario")
+def scenario_cmd(source: Annotated[str, typer.Argument(
+        help=f"A built-in scenario ({', '.join(BUILTIN)}) or a scenario file.")]) -> None:
+    """Print a scenario as YAML, to copy and edit."""
+    sys.stdout.write(load_scenario(source).to_yaml())
+
+
+@app.command("validate")
+def validate_cmd(source: Annotated[str, typer.Argument(help="A scenario file (or built-in "
+                                                       "name).")]) -> None:
+    """Check a scenario file and print a summary."""
+    scn = load_scenario(source)
+    groups = {g: sum(f.group == g for f in scn.features) for g in
+              ("sensor", "actuator", "descriptor")}
+    table = Table(title=f"{source}: scenario '{scn.name}' is valid")
+    for col in ("", "count", "details"):
+        table.add_column(col)
+    table.add_row("features", str(len(scn.features)),
+                  ", ".join(f"{n} {g}s" for g, n in groups.items() if n))
+    table.add_row("tasks", str(len(scn.tasks)), ", ".join(
+        f"{t.id} ({len(t.requires)})" for t in scn.tasks))
+    table.add_row("robots", str(len(scn.robots)), ", ".join(
+        f"{r.name} ({len(r.capabilities)})" for r in scn.robots))
+    weighted = any(w != 1.0 for t in scn.tasks for w in t.requires.values()) or any(
+        w != 1.0 for r in scn.robots for w in r.capabilities.values())
+    table.add_row("weights", "", "weighted" if weighted else "binary")
+    out.print(table)
+
+
+@app.command("train")
+def train_cmd(
+    scenario: Annotated[str, typer.Argument(help="Scenario file or built-in name.")],
+    output: Annotated[Path, typer.Option("-o", "--output", help="Model file to write (.npz).")],
+    seed: Annotated[int, typer.Option(help="Seed of the map's random generator.")] = 0,
+    iterations: Annotated[int, typer.Option(min=1, help="N, online iterations.")] = 2000,
+    sigma0: Annotated[float, typer.Option(
+        callback=_above(1.0), help="Initial neighbourhood radius (> 1).")] = 5.0,
+    eta0: Annotated[float, typer.Option(
+        max=1.0, callback=_above(0.0), help="Initial learning rate, in (0, 1].")] = 0.1,
+    rows: Annotated[int | None, typer.Option(min=1, help="Lattice rows (default: eq. 1).")] = None,
+    cols: Annotated[int | None, typer.Option(min=1, help="Lattice columns.")] = None,
+    domains: Annotated[Domains, typer.Option(help="How units are handed to robots.")
+                       ] = Domains.unit,
+) -> None:
+    """Train a map on a scenario and save the model."""
+    _model_path(output)
+    if (rows is None) != (cols is None):
+        raise InputError("give both --rows and --cols, or neither")
+    scn = load_scenario(scenario)
+    model = SOCM(rows=rows, cols=cols, iterations=iterations, sigma0=sigma0, eta0=eta0,
+                 random_state=seed, domains=domains.value)
+    som = model.make_map(scn)
+    dim = len(scn.tasks) + len(scn.features)
+    work = iterations * (som.rows * som.cols) * dim
+    bar, advance = _progress("training", work >= _PROGRESS_WORK and err.is_terminal)
+    start = time.perf_counter()
+    if bar is None:
+        model.fit(scn)
+    else:
+        with bar:
+            model.fit(scn, progress=advance)
+    seconds = time.perf_counter() - start
+    model.save(output)
+    X = model._task_inputs
+    table = Table(title=f"trained '{scn.name}' -> {output}")
+    table.add_column("")
+    table.add_column("value")
+    for key, value in (
+        ("lattice", "{} x {}".format(*model.lattice_shape)),
+        ("iterations", str(iterations)),
+        ("sigma0 / eta0", f"{sigma0} / {eta0}"),
+        ("seed", str(seed)),
+        ("domains", domains.value),
+        ("quantization error", f"{model.map_.quantization_error(X):.4f}"),
+        ("topographic error", f"{model.map_.topographic_error(X):.4f}"),
+        ("training time", f"{seconds * 1e3:.1f} ms"),
+    ):
+        table.add_row(key, value)
+    out.print(table)
+
+
+@app.command("allocate")
+def allocate_cmd(
+    model_file: Annotated[Path, typer.Argument(metavar="MODEL", help="A model file (.npz).")],
+    task: TaskOpt = None,
+    symbol: SymbolOpt = None,
+    requires: RequiresOpt = None,
+    as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
+) -> None:
+    """Allocate a task, a bare symbol or a list of requirements to a robot."""
+    query = _query(task, symbol, requires)
+    model = SOCM.load(model_file)
+    a = model.allocate(**query)
+    if as_json:
+        sys.stdout.write(json.dumps(a.to_dict()) + "\n")
+        return
+    table = Table(title=f"allocation of {next(iter(query))} "
+                        f"{', '.join(a.requirements) if requires else next(iter(query.values()))}")
+    table.add_column("")
+    table.add_column("value")
+    for key, value in (("robot", a.robot), ("BMU (row, col)", str(a.bmu)),
+                       ("nearest task", a.nearest_task), ("distance", f"{a.distance:.4f}"),
+                       ("feasible", "yes" if a.feasible else "no: the robot lacks some "
+                                                             "requirements"),
+                       ("covered", ", ".join(a.covered) or "-"),
+                       ("missing", ", ".join(a.missing) or "-"),
+                       ("ranking", ", ".join(f"{r['robot']} ({r['distance']:.3f})"
+                                             for r in a.ranking))):
+        table.add_row(key, value)
+    out.print(table)
+
+
+@app.command("show")
+def show_cmd(
+    model_file: Annotated[Path, typer.Argument(metavar="MODEL", help="A model file (.npz).")],
+    output: Annotated[Path, typer.Option("-o", "--output", help="PNG file to write.")],
+    task: TaskOpt = None,
+    symbol: SymbolOpt = None,
+    requires: RequiresOpt = None,
+) -> None:
+    """Draw the contextual map with the robot domains, and a query's BMU."""
+    from . import plotting
+    from .modelfile import atomic_path
+
+    if output.suffix.lower() != ".png":
+        raise typer.BadParameter(f"the figure is written as PNG; use a .png name, got "
+                                 f"'{output}'", param_hint="'-o' / '--output'")
+    given = any(v is not None for v in (task, symbol, requires))
+    query = _query(task, symbol, requires) if given else None
+    model = SOCM.load(model_file)
+    bmu, title = None, f"{model.scenario_.name}: contextual map and robot domains"
+    if query is not None:
+        a = model.allocate(**query)
+        bmu, title = a.bmu, f"{title}\nquery BMU {a.bmu} -> {a.robot}"
+    fig = plotting.domains_figure(model, query_bmu=bmu, title=title)
+    with atomic_path(output) as tmp:
+        plotting.save_figure(fig, tmp)
+    out.print(f"wrote {output}")
+
+
+@app.command("reproduce")
+def reproduce_cmd(
+    out_dir: Annotated[Path, typer.Option("--out", help="Directory for figures and reports.")
+                       ] = Path("reproduction"),
+    seed: Annotated[int, typer.Option(help="Seed of the reported run.")] = 0,
+    seeds: Annotated[int, typer.Option(min=0, help="Seeds to retrain for the stability "
+                                                   "counts (0: none).")] = 100,
+) -> None:
+    """Reproduce the paper's results: figures 2-8, report.md and report.json."""
+    from .reproduce import run_reproduction, write_reproduction
+
+    bar, advance = _progress(f"retraining {seeds} seeds", seeds > 0 and err.is_terminal)
+    if bar is None:
+        result = run_reproduction(seed=seed, seeds=seeds)
+    else:
+        with bar:
+            result = run_reproduction(seed=seed, seeds=seeds, progress=advance)
+    written = write_reproduction(result, out_dir)
+    table = Table(title=f"paper tests, seed {seed} (figures and reports in {out_dir})")
+    for col in ("test", "robot", "paper", "nearest task", "paper", *(
+            [f"paper's robot in {seeds} seeds"] if seeds else [])):
+        table.add_column(col)
+    for t in result.tests:
+        extra = []
+        if seeds:
+            counts = result.stability[result.model.domains][t["name"]]["robot"]
+            extra = [f"{counts.get(t['paper_robot'], 0)}/{seeds}"]
+        table.add_row(t["name"], t["robot"], t["paper_robot"], t["nearest_task"],
+                      t["paper_nearest_task"], *extra)
+    out.print(table)
+    out.print(f"wrote {len(written)} files to {out_dir}/")
+
+
+def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    err.print(f"socm: warning: {message}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the command line; returns (and, from the console script, exits with) the code."""
+    with warnings.catch_warnings():
+        warnings.showwarning = _show_warning
+        try:
+            rv = app(args=argv, prog_name="socm", standalone_mode=False)
+            return rv if isinstance(rv, int) else 0
+        except typer.TyperException as exc:  # usage errors: bad option, missing argument
+            if type(exc).__name__ == "NoArgsIsHelpError":  # bare `socm`: show the help
+                out.print(exc.format_message())
+                return 0
+            ctx = getattr(exc, "ctx", None)
+            where = ctx.command_path if ctx is not None else "socm"
+            err.print(f"{where}: error: {' '.join(exc.format_message().split())}")
+            return exc.exit_code
+        except InputError as exc:
+            err.print(f"socm: error: {exc}")
+            return 2
+        except typer.Abort:
+            err.print("socm: aborted")
+            return 130
+        except Exception as exc:  # a bug, not bad input
+            if os.environ.get("SOCM_DEBUG"):
+                traceback.print_exc()
+            err.print(f"socm: internal error: {exc.__class__.__name__}: {exc} (set "
+                      "SOCM_DEBUG=1 for the traceback)")
+            return 1

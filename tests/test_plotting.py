@@ -1,0 +1,228 @@
+"""Tests of socm.plotting: what is drawn, where, and deterministic PNG output."""
+
+from __future__ import annotations
+
+from collections import Counter
+
+import numpy as np
+import pytest
+from matplotlib.collections import LineCollection, PathCollection
+from matplotlib.figure import Figure
+
+import socm
+from socm import plotting
+
+
+@pytest.fixture(scope="module")
+def model() -> socm.SOCM:
+    return socm.SOCM(random_state=0).fit("paper")
+
+
+def _ax(fig: Figure):
+    (ax,) = fig.axes
+    return ax
+
+
+def _texts(fig: Figure) -> list[tuple[str, float, float]]:
+    return [(t.get_text(), *t.get_position()) for t in _ax(fig).texts]
+
+
+def _by_gid(fig: Figure, gid: str):
+    ax = _ax(fig)
+    found = [a for a in [*ax.lines, *ax.collections] if a.get_gid() == gid]
+    assert len(found) == 1, gid
+    return found[0]
+
+
+def _segments(grid: np.ndarray) -> set:
+    return set(plotting.border_segments(grid))
+
+
+# -- feature map (Fig. 2) ---------------------------------------------------------------
+def test_feature_map_writes_every_task_at_its_bmu(model):
+    ids = model.scenario_.task_ids
+    fig = plotting.feature_map_figure(model.task_bmus_, model.lattice_shape, ids, "after N")
+    texts = _texts(fig)
+    assert sorted(t for t, _, _ in texts) == sorted(ids)
+    cols = model.lattice_shape[1]
+    for task, bmu in zip(ids, model.task_bmus_, strict=True):
+        (x, y) = next((x, y) for t, x, y in texts if t == task)
+        row, col = divmod(int(bmu), cols)
+        assert x == col
+        assert abs(y - row) < 0.5
+    assert _ax(fig).get_title() == "after N"
+    # one grey unit per lattice cell
+    (units,) = [c for c in _ax(fig).collections if isinstance(c, PathCollection)]
+    assert len(units.get_offsets()) == 64
+
+
+def test_feature_map_stacks_tasks_sharing_a_unit():
+    fig = plotting.feature_map_figure([5, 5, 5, 0], (3, 3), ["A", "B", "C", "D"], None)
+    pos = {t: (x, y) for t, x, y in _texts(fig)}
+    assert pos["D"] == (0, 0)
+    stacked = [pos[t] for t in "ABC"]
+    assert all(x == 2 for x, _ in stacked)  # flat 5 -> row 1, col 2
+    ys = [y for _, y in stacked]
+    assert len(set(ys)) == 3 and all(abs(y - 1) < 0.5 for y in ys)
+    assert np.isclose(np.mean(ys), 1.0)
+
+
+def test_feature_map_after_one_iteration():
+    early = socm.SOCM(random_state=0, iterations=1, qe_interval=1).fit("paper")
+    fig = plotting.feature_map_figure(early.task_bmus_, early.lattice_shape,
+                                      early.scenario_.task_ids, "after 1 iteration")
+    assert len(_ax(fig).texts) == len(early.scenario_.tasks)
+
+
+def test_feature_map_rejects_bad_input():
+    with pytest.raises(ValueError, match="BMUs"):
+        plotting.feature_map_figure([0, 1], (2, 2), ["A"], None)
+    with pytest.raises(ValueError, match="flat indices"):
+        plotting.feature_map_figure([4], (2, 2), ["A"], None)
+
+
+def test_lattice_orientation_row_zero_on_top(model):
+    ax = _ax(plotting.contextual_map_figure(model))
+    assert ax.get_xlim() == (-0.5, 7.5)
+    assert ax.get_ylim() == (7.5, -0.5)  # inverted y: row 0 at the top
+    assert ax.yaxis_inverted()
+
+
+# -- quantization error (Fig. 3) --------------------------------------------------------
+def test_qe_figure_line_data(model):
+    qe = model.map_.qe_history_
+    fig = plotting.qe_figure(qe, model.qe_interval, model.iterations)
+    (line,) = _ax(fig).lines
+    np.testing.assert_array_equal(line.get_xdata(), np.arange(50, 2001, 50))
+    np.testing.assert_array_equal(line.get_ydata(), qe)
+
+
+def test_qe_figure_last_point_is_at_iterations():
+    fig = plotting.qe_figure([3.0, 2.0, 1.0], 40, 100)
+    (line,) = _ax(fig).lines
+    np.testing.assert_array_equal(line.get_xdata(), [40, 80, 100])
+
+
+# -- contextual map (Fig. 4) ------------------------------------------------------------
+def test_contextual_map_texts_are_the_unit_labels(model):
+    fig = plotting.contextual_map_figure(model)
+    ids = model.scenario_.task_ids
+    drawn = {(round(y), round(x)): t for t, x, y in _texts(fig)}
+    assert len(_ax(fig).texts) == 64 and len(drawn) == 64
+    for flat, label in enumerate(model.labels_):
+        assert drawn[divmod(flat, 8)] == ids[label]
+    assert Counter(drawn.values()) == Counter(ids[i] for i in model.labels_)
+
+
+def test_contextual_map_background_colours_follow_labels(model):
+    fig = plotting.contextual_map_figure(model)
+    (image,) = _ax(fig).images
+    rgba = np.asarray(image.get_array()).reshape(64, -1)
+    labels = model.labels_
+    for a in range(64):
+        for b in range(64):
+            assert np.array_equal(rgba[a], rgba[b]) == (labels[a] == labels[b])
+
+
+def test_contextual_map_cluster_borders(model):
+    fig = plotting.contextual_map_figure(model, title="Fig. 4")
+    borders = _by_gid(fig, "cluster-borders")
+    assert isinstance(borders, LineCollection)
+    drawn = {tuple(map(tuple, np.round(s, 6))) for s in borders.get_segments()}
+    assert drawn == _segments(model.labels_.reshape(8, 8))
+    assert _ax(fig).get_title() == "Fig. 4"
+
+
+def test_border_segments_of_a_small_grid():
+    grid = np.array([[0, 0], [0, 1]])
+    assert _segments(grid) == {((0.5, 0.5), (0.5, 1.5)), ((0.5, 0.5), (1.5, 0.5))}
+    assert plotting.border_segments(np.zeros((3, 3))) == []
+
+
+# -- nested domains (Figs. 5-8) ---------------------------------------------------------
+def test_domains_legend_lists_robot_names(model):
+    fig = plotting.domains_figure(model)
+    (legend,) = fig.legends
+    assert [t.get_text() for t in legend.get_texts()] == model.scenario_.robot_names
+    assert _ax(fig).get_title() == "Nested robot domains"
+
+
+def test_domains_markers_cover_each_robots_units(model):
+    fig = plotting.domains_figure(model)
+    owners = model.domains_.reshape(8, 8)
+    shapes = set()
+    for k in range(len(model.scenario_.robots)):
+        points = _by_gid(fig, f"robot-{k}")
+        got = {(int(y), int(x)) for x, y in points.get_offsets()}
+        assert got == {(int(r), int(c)) for r, c in zip(*np.nonzero(owners == k), strict=True)}
+        shapes.add(plotting.ROBOT_MARKERS[k])
+        colour = tuple(points.get_edgecolor()[0])
+        assert colour not in {tuple(_by_gid(fig, f"robot-{j}").get_edgecolor()[0])
+                              for j in range(k)}
+    assert shapes == {"o", "s", "^"}
+    assert sum(len(_by_gid(fig, f"robot-{k}").get_offsets()) for k in range(3)) == 64
+
+
+def test_domains_borders_and_contextual_labels(model):
+    fig = plotting.domains_figure(model)
+    borders = _by_gid(fig, "domain-borders")
+    drawn = {tuple(map(tuple, np.round(s, 6))) for s in borders.get_segments()}
+    assert drawn == _segments(model.domains_.reshape(8, 8))
+    assert max(borders.get_linewidths()) > max(_by_gid(fig, "cluster-borders").get_linewidths())
+    assert sorted(t for t, _, _ in _texts(fig)) == sorted(
+        model.scenario_.task_ids[i] for i in model.labels_)
+
+
+@pytest.mark.parametrize("query", [
+    {"task": "Door"},
+    {"symbol": "Stairs"},
+    {"requires": ["Fast", "Battery >3h", "Aquatic"]},
+])
+def test_red_x_at_query_bmu(model, query):
+    allocation = model.allocate(**query)
+    row, col = allocation.bmu
+    fig = plotting.domains_figure(model, query_bmu=allocation.bmu)
+    marker = _by_gid(fig, "query-bmu")
+    assert marker.get_color() == "red"
+    assert marker.get_marker() == "x"
+    np.testing.assert_array_equal(marker.get_xdata(), [col])
+    np.testing.assert_array_equal(marker.get_ydata(), [row])
+
+
+def test_no_red_x_without_query(model):
+    for fig in (plotting.domains_figure(model), plotting.contextual_map_figure(model)):
+        assert not [a for a in _ax(fig).lines if a.get_gid() == "query-bmu"]
+
+
+def test_contextual_map_with_query(model):
+    fig = plotting.contextual_map_figure(model, query_bmu=(2, 5))
+    marker = _by_gid(fig, "query-bmu")
+    assert (list(marker.get_xdata()), list(marker.get_ydata())) == ([5], [2])
+
+
+def test_query_outside_lattice_is_rejected(model):
+    with pytest.raises(ValueError, match="outside"):
+        plotting.domains_figure(model, query_bmu=(8, 0))
+
+
+# -- saving -----------------------------------------------------------------------------
+@pytest.mark.parametrize("make", [
+    lambda m: plotting.domains_figure(m, query_bmu=(3, 0)),
+    lambda m: plotting.qe_figure(m.map_.qe_history_, m.qe_interval, m.iterations),
+])
+def test_save_figure_is_deterministic(model, make, tmp_path):
+    fig = make(model)
+    first = plotting.save_figure(fig, tmp_path / "a.png")
+    second = plotting.save_figure(fig, tmp_path / "b.png")
+    again = plotting.save_figure(make(model), tmp_path / "c.png")
+    data = first.read_bytes()
+    assert data.startswith(b"\x89PNG\r\n\x1a\n")
+    assert data == second.read_bytes() == again.read_bytes()
+    assert b"Software" not in data
+    assert b"Matplotlib" not in data
+
+
+def test_figures_are_six_inches_at_120_dpi(model):
+    fig = plotting.domains_figure(model)
+    assert tuple(fig.get_size_inches()) == (6.0, 6.0)
+    assert fig.dpi == 120
