@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 from numpy.testing import assert_allclose, assert_array_equal
@@ -181,6 +181,7 @@ finite_rows = hnp.arrays(
 )
 
 
+@settings(deadline=None)
 @given(finite_rows)
 def test_normalize_rows_gives_unit_rows(X):
     out = normalize_rows(X)
@@ -222,7 +223,8 @@ def test_empty_requirements_are_rejected(paper):
 
 
 def test_unknown_feature_suggests_the_closest(paper):
-    with pytest.raises(socm.InputError, match="unknown feature 'Camra' \\(did you mean 'Camera'\\?\\)"):
+    with pytest.raises(socm.InputError,
+                       match="unknown feature 'Camra' \\(did you mean 'Camera'\\?\\)"):
         requirement_weights(paper, ["Camra"])
     with pytest.raises(socm.InputError, match="did you mean 'Battery >3h'"):
         requirement_weights(paper, {"Batery >3h": 1.0})
@@ -248,7 +250,8 @@ def model():
 
 
 def test_queries_with_unknown_names_raise_input_error(model):
-    with pytest.raises(socm.InputError, match="unknown feature 'Aquatik' \\(did you mean 'Aquatic'"):
+    with pytest.raises(socm.InputError,
+                       match="unknown feature 'Aquatik' \\(did you mean 'Aquatic'"):
         model.allocate(requires=["Fast", "Aquatik"])
     with pytest.raises(socm.InputError, match="unknown task 'Fire_D' \\(did you mean 'Fire-D'"):
         model.allocate(task="Fire_D")

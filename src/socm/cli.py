@@ -7,12 +7,13 @@ unexpected failure (a bug: one line, and the traceback with ``SOCM_DEBUG=1``).
 from __future__ import annotations
 
 import json
+import math
 import os
 import sys
 import time
 import traceback
 import warnings
-from enum import Enum
+from enum import StrEnum
 from pathlib import Path
 from typing import Annotated
 
@@ -23,14 +24,16 @@ from rich.table import Table
 
 from .errors import InputError
 from .model import SOCM
+from .modelfile import atomic_path, check_output_path
 from .scenario import BUILTIN, load_scenario
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
                   rich_markup_mode=None,
                   help="Task allocation for heterogeneous robots with a Self-Organizing "
                        "Contextual Map.")
-out = Console(highlight=False, soft_wrap=True, markup=False)
-err = Console(stderr=True, highlight=False, soft_wrap=True, markup=False)
+out = Console(highlight=False, soft_wrap=True, markup=False, emoji=False)
+err = Console(stderr=True, highlight=False, soft_wrap=True, markup=False,
+              emoji=False)
 
 # Training below this many weight updates (iterations x units x dims) is too quick
 # for a progress bar to help.
@@ -41,8 +44,9 @@ def _progress(description: str, show: bool):
     """A rich progress bar (or nothing) and the callback that drives it."""
     if not show:
         return None, None
-    bar = Progress(TextColumn("{task.description}"), BarColumn(), TextColumn("{task.percentage:>3.0f}%"),
-                   TimeRemainingColumn(), console=err, transient=True)
+    bar = Progress(TextColumn("{task.description}"), BarColumn(),
+                   TextColumn("{task.percentage:>3.0f}%"), TimeRemainingColumn(), console=err,
+                   transient=True)
     task = bar.add_task(description, total=1)
 
     def advance(done: int, total: int) -> None:
@@ -82,20 +86,21 @@ def _model_path(path: Path) -> Path:
     if path.suffix != ".npz":
         raise typer.BadParameter(f"model files end in .npz, got '{path}'",
                                  param_hint="'-o' / '--output'")
+    check_output_path(path)
     return path
 
 
-class Domains(str, Enum):
+class Domains(StrEnum):
     unit = "unit"
     task = "task"
 
 
 def _above(low: float):
-    """An option callback that rejects values <= ``low``."""
+    """An option callback that rejects values <= ``low`` (and inf, nan)."""
 
     def check(value: float) -> float:
-        if value <= low:
-            raise typer.BadParameter(f"must be greater than {low}, got {value}")
+        if not math.isfinite(value) or value <= low:
+            raise typer.BadParameter(f"must be a finite number greater than {low}, got {value}")
         return value
 
     return check
@@ -142,7 +147,7 @@ def validate_cmd(source: Annotated[str, typer.Argument(help="A scenario file (or
 def train_cmd(
     scenario: Annotated[str, typer.Argument(help="Scenario file or built-in name.")],
     output: Annotated[Path, typer.Option("-o", "--output", help="Model file to write (.npz).")],
-    seed: Annotated[int, typer.Option(help="Seed of the map's random generator.")] = 0,
+    seed: Annotated[int, typer.Option(min=0, help="Seed of the map's random generator.")] = 0,
     iterations: Annotated[int, typer.Option(min=1, help="N, online iterations.")] = 2000,
     sigma0: Annotated[float, typer.Option(
         callback=_above(1.0), help="Initial neighbourhood radius (> 1).")] = 5.0,
@@ -231,11 +236,11 @@ def show_cmd(
 ) -> None:
     """Draw the contextual map with the robot domains, and a query's BMU."""
     from . import plotting
-    from .modelfile import atomic_path
 
     if output.suffix.lower() != ".png":
         raise typer.BadParameter(f"the figure is written as PNG; use a .png name, got "
                                  f"'{output}'", param_hint="'-o' / '--output'")
+    check_output_path(output)
     given = any(v is not None for v in (task, symbol, requires))
     query = _query(task, symbol, requires) if given else None
     model = SOCM.load(model_file)
@@ -253,13 +258,14 @@ def show_cmd(
 def reproduce_cmd(
     out_dir: Annotated[Path, typer.Option("--out", help="Directory for figures and reports.")
                        ] = Path("reproduction"),
-    seed: Annotated[int, typer.Option(help="Seed of the reported run.")] = 0,
+    seed: Annotated[int, typer.Option(min=0, help="Seed of the reported run.")] = 0,
     seeds: Annotated[int, typer.Option(min=0, help="Seeds to retrain for the stability "
                                                    "counts (0: none).")] = 100,
 ) -> None:
     """Reproduce the paper's results: figures 2-8, report.md and report.json."""
-    from .reproduce import run_reproduction, write_reproduction
+    from .reproduce import check_output_dir, run_reproduction, write_reproduction
 
+    check_output_dir(out_dir)
     bar, advance = _progress(f"retraining {seeds} seeds", seeds > 0 and err.is_terminal)
     if bar is None:
         result = run_reproduction(seed=seed, seeds=seeds)

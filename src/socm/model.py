@@ -109,7 +109,7 @@ class SOCM:
         self._check_fitted()
         other = copy.copy(self)
         other.domains = mode
-        return other._build()
+        return other._build(self._task_inputs)
 
     @property
     def lattice_shape(self) -> tuple[int, int]:

@@ -11,6 +11,7 @@ from __future__ import annotations
 import json
 import os
 import tempfile
+import warnings
 import zipfile
 import zlib
 from contextlib import contextmanager
@@ -19,13 +20,30 @@ from pathlib import Path
 import numpy as np
 
 from .errors import InputError, ModelFileError, ScenarioError
-from .scenario import validate_scenario
+from .scenario import ScenarioWarning, validate_scenario
 
-__all__ = ["FORMAT", "VERSION", "atomic_path", "load_model", "save_model"]
+__all__ = ["FORMAT", "VERSION", "atomic_path", "check_output_path", "load_model", "save_model"]
 
 FORMAT = "socm-model"
 VERSION = 1
+_ZIP_MAGIC = b"PK\x03\x04"
 _MEMBERS = ("format", "version", "weights", "qe_history", "params", "scenario")
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def check_output_path(path: str | Path) -> Path:
+    """Fail early, before any work, if ``path`` cannot be written as a file."""
+    path = Path(path)
+    if not path.parent.is_dir():
+        raise InputError(f"{path}: directory '{path.parent}' does not exist")
+    if path.is_dir():
+        raise InputError(f"{path}: is a directory")
+    return path
 
 
 @contextmanager
@@ -34,13 +52,16 @@ def atomic_path(path: str | Path):
 
     A failure leaves nothing behind: no partial output file.
     """
-    path = Path(path)
-    if not path.parent.is_dir():
-        raise InputError(f"{path}: directory '{path.parent}' does not exist")
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=path.suffix, dir=path.parent)
+    path = check_output_path(path)
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=path.suffix,
+                                   dir=path.parent)
+    except OSError as exc:
+        raise InputError(f"{path}: cannot write here ({exc.strerror})") from None
     os.close(fd)
     try:
         yield Path(tmp)
+        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes it private; give it the usual mode
         os.replace(tmp, path)
     finally:
         if os.path.exists(tmp):
@@ -70,11 +91,11 @@ def save_model(model, path: str | Path) -> None:
 
 def _read_members(path: Path) -> dict[str, np.ndarray]:
     try:
-        loaded = np.load(path, allow_pickle=False)
-        if not isinstance(loaded, np.lib.npyio.NpzFile):  # a bare .npy array
-            raise ModelFileError(f"{path}: not a socm model file (a single array, not an "
-                                 ".npz archive)")
-        with loaded as data:
+        with open(path, "rb") as fh:
+            magic = fh.read(4)
+        if magic != _ZIP_MAGIC:  # not even a zip archive: say so, not numpy's pickle advice
+            raise ModelFileError(f"{path}: not a socm model file (not an .npz archive)")
+        with np.load(path, allow_pickle=False) as data:
             missing = [m for m in _MEMBERS if m not in data.files]
             if "format" in missing or (not missing and str(data["format"]) != FORMAT):
                 raise ModelFileError(f"{path}: not a socm model file (it has no socm "
@@ -98,25 +119,35 @@ def load_model(path: str | Path):
 
     path = Path(path)
     m = _read_members(path)
-    version = int(m["version"])
+    try:
+        version = int(m["version"])
+    except (TypeError, ValueError):
+        raise ModelFileError(f"{path}: damaged socm model file (version "
+                             f"{m['version']!r} is not an integer)") from None
     if version != VERSION:
         raise ModelFileError(f"{path}: model file version {version} is not supported by this "
                              f"socm (reads version {VERSION}); retrain with 'socm train'")
     try:
         params = json.loads(str(m["params"]))
-        scenario = validate_scenario(json.loads(str(m["scenario"])), f"{path}:scenario")
+        with warnings.catch_warnings():  # warned about when the model was trained
+            warnings.simplefilter("ignore", ScenarioWarning)
+            scenario = validate_scenario(json.loads(str(m["scenario"])), f"{path}:scenario")
         model = SOCM(**params)
-    except (json.JSONDecodeError, TypeError, ScenarioError) as exc:
+        weights = np.asarray(m["weights"], dtype=np.float64)
+        qe_history = np.asarray(m["qe_history"], dtype=np.float64)
+    except (json.JSONDecodeError, TypeError, ValueError, ScenarioError) as exc:
         raise ModelFileError(f"{path}: damaged socm model file ({exc})") from None
-    weights = np.asarray(m["weights"], dtype=np.float64)
     dim = len(scenario.tasks) + len(scenario.features)
     if weights.ndim != 3 or weights.shape[2] != dim or not np.isfinite(weights).all():
         raise ModelFileError(f"{path}: damaged socm model file (weights of shape "
                              f"{weights.shape} do not fit the scenario's {dim} dimensions)")
     som = model.make_map(scenario)
     som.weights_ = weights
-    som.qe_history_ = np.asarray(m["qe_history"], dtype=np.float64)
+    som.qe_history_ = qe_history
     som.n_features_in_ = dim
     model.scenario_ = scenario
     model.map_ = som
-    return model._build()
+    try:
+        return model._build()
+    except ValueError as exc:  # e.g. an unknown domain mode in params
+        raise ModelFileError(f"{path}: damaged socm model file ({exc})") from None

@@ -254,7 +254,7 @@ def _stability_markdown(result: Reproduction) -> list[str]:
 
 def _differences(result: Reproduction) -> list[str]:
     out = []
-    for (name, _q, caption, *_), t in zip(PAPER_TESTS, result.tests, strict=True):
+    for (_name, _q, caption, *_), t in zip(PAPER_TESTS, result.tests, strict=True):
         if t["robot"] != t["paper_robot"]:
             out.append(f"- {caption}: the paper allocates {t['paper_robot']}, this run "
                        f"{t['robot']}.")
@@ -277,15 +277,24 @@ def _differences(result: Reproduction) -> list[str]:
     return out
 
 
-def write_reproduction(result: Reproduction, out_dir: str | Path) -> list[Path]:
-    """Write the figures and reports into ``out_dir``; all or nothing."""
+def check_output_dir(out_dir: str | Path) -> Path:
+    """Fail early, before any work, if ``out_dir`` cannot become the output directory."""
     out_dir = Path(out_dir)
     if out_dir.exists() and not out_dir.is_dir():
         raise InputError(f"{out_dir}: exists and is not a directory")
     parent = out_dir.absolute().parent
     if not parent.is_dir():
         raise InputError(f"{out_dir}: parent directory '{parent}' does not exist")
-    staging = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", dir=parent))
+    return out_dir
+
+
+def write_reproduction(result: Reproduction, out_dir: str | Path) -> list[Path]:
+    """Write the figures and reports into ``out_dir``; all or nothing."""
+    out_dir = check_output_dir(out_dir)
+    try:
+        staging = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", dir=out_dir.absolute().parent))
+    except OSError as exc:
+        raise InputError(f"{out_dir}: cannot write here ({exc.strerror})") from None
     try:
         _figures(result, staging)
         (staging / "report.md").write_text(report_markdown(result), encoding="utf-8")

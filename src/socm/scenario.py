@@ -41,6 +41,9 @@ from .errors import ScenarioError, format_loc, suggest
 __all__ = ["Feature", "Robot", "Scenario", "ScenarioWarning", "Task", "load_scenario"]
 
 BUILTIN = {"paper": "paper.yaml"}
+# libyaml's safe loader and dumper where PyYAML was built with it: same results, faster.
+_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+_DUMPER = getattr(yaml, "CSafeDumper", yaml.SafeDumper)
 
 Name = Annotated[str, StringConstraints(strip_whitespace=True, min_length=1), Field(strict=True)]
 Weight = Annotated[float, Field(gt=0, le=1, allow_inf_nan=False, strict=True)]
@@ -138,14 +141,15 @@ class Scenario(_Model):
         _unique(self.features, "features", "name", "feature name")
         _unique(self.tasks, "tasks", "id", "task id")
         _unique(self.robots, "robots", "name", "robot name")
-        known = self.feature_names
+        names = self.feature_names
+        known = set(names)
         for kind, items, field in (("tasks", self.tasks, "requires"),
                                    ("robots", self.robots, "capabilities")):
             for i, item in enumerate(items):
                 for j, feature in enumerate(getattr(item, field)):
                     if feature not in known:
                         raise ScenarioError(
-                            f"unknown feature '{feature}'{suggest(feature, known)}",
+                            f"unknown feature '{feature}'{suggest(feature, names)}",
                             (kind, i, field, j),
                         )
         return self
@@ -178,7 +182,8 @@ class Scenario(_Model):
         }
 
     def to_yaml(self) -> str:
-        return yaml.safe_dump(self.to_data(), sort_keys=False, allow_unicode=True, width=100)
+        return yaml.dump(self.to_data(), Dumper=_DUMPER, sort_keys=False, allow_unicode=True,
+                         width=100)
 
     def to_json(self) -> str:
         return json.dumps(self.to_data(), ensure_ascii=False, separators=(",", ":"))
@@ -211,7 +216,7 @@ def _read(path: Path) -> Any:
     try:
         if suffix == ".json":
             return json.loads(text)
-        return yaml.safe_load(text)
+        return yaml.load(text, Loader=_LOADER)
     except json.JSONDecodeError as exc:
         raise ScenarioError(f"line {exc.lineno}, column {exc.colno}: malformed JSON: "
                             f"{exc.msg}") from None
@@ -256,7 +261,10 @@ def _first_problem(exc: ValidationError) -> ScenarioError:
 def validate_scenario(data: Any, source: str = "<data>") -> Scenario:
     """Validate plain data (as read from a file) into a :class:`Scenario`."""
     if not isinstance(data, dict):
-        got = "an empty file" if data is None else f"a {type(data).__name__}"
+        kinds = {list: "a list", str: "a string", int: "a number", float: "a number",
+                 bool: "a boolean"}
+        got = "an empty file" if data is None else kinds.get(type(data),
+                                                             f"a {type(data).__name__}")
         raise ScenarioError(f"the top level must be a mapping with name, features, tasks and "
                             f"robots; got {got}", source=source)
     try:

@@ -126,7 +126,8 @@ class SelfOrganizingMap:
     ----------
     rows, cols : int or None
         Lattice size. ``None`` sizes a square lattice from ``n_samples x
-        n_features`` observations by eq. 1 (8 x 8 for the paper's 10 x 13).
+        n_features`` observations by eq. 1. (:class:`~socm.SOCM` counts tasks x
+        features instead, the paper's ``Obs``: 10 x 13 -> 8 x 8.)
     iterations : int
         ``N``, the number of online updates (one random input each).
     sigma0 : float

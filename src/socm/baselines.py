@@ -1,0 +1,109 @@
+"""Reference allocators to set the SOCM against.
+
+All of them work on requirement rows ``R`` (queries x features) and capability
+rows ``C`` (robots x features), weights in [0, 1]:
+
+- :func:`oracle_sets`: the robots with the largest weighted coverage (the
+  paper's "external check"); ties give a set.
+- :func:`direct`: the robot vector nearest to the requirement vector by
+  cosine, with no map. It needs the requirements, so it cannot answer a
+  symbol-only query.
+- :func:`greedy`: a batch under the single-task-robot constraint (a robot
+  takes at most one task): tasks in order, each to its best free robot, a
+  one-round auction.
+- :func:`hungarian`: the same batch assigned optimally, maximising total
+  coverage (``scipy.optimize.linear_sum_assignment``).
+- :func:`sequential`: the batch rule for any preference order, used for the
+  SOCM's own ranking.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.optimize import linear_sum_assignment
+
+__all__ = ["coverage", "direct", "greedy", "hungarian", "oracle_sets", "sequential"]
+
+_TIE = 1e-12
+
+
+def coverage(R: np.ndarray, C: np.ndarray) -> np.ndarray:
+    """Weighted coverage of each requirement row by each robot, in [0, 1].
+
+    ``coverage[i, j] = sum_f R[i, f] C[j, f] / sum_f R[i, f]``: the share of
+    task ``i``'s requirement weight that robot ``j`` provides (binary
+    scenarios: the share of required features it has). A row without
+    requirements has coverage 0.
+    """
+    R = np.asarray(R, dtype=np.float64)
+    C = np.asarray(C, dtype=np.float64)
+    total = R.sum(axis=1, keepdims=True)
+    return np.divide(R @ C.T, total, out=np.zeros((len(R), len(C))), where=total > 0)
+
+
+def oracle_sets(cov: np.ndarray) -> np.ndarray:
+    """Boolean (queries x robots): the robots whose coverage is the row's best."""
+    return cov >= cov.max(axis=1, keepdims=True) - _TIE
+
+
+def direct(R: np.ndarray, C: np.ndarray) -> np.ndarray:
+    """Index of the robot with the largest cosine similarity to each row (ties: first)."""
+    R = np.asarray(R, dtype=np.float64)
+    C = np.asarray(C, dtype=np.float64)
+    rn = np.linalg.norm(R, axis=1, keepdims=True)
+    cn = np.linalg.norm(C, axis=1)
+    cos = np.divide(R @ C.T, rn * cn, out=np.zeros((len(R), len(C))), where=(rn * cn) > 0)
+    return np.argmax(cos, axis=1)
+
+
+def sequential(preferences: np.ndarray, allowed: np.ndarray | None = None) -> np.ndarray:
+    """Tasks in order, each to the first free robot in its preference order.
+
+    Parameters
+    ----------
+    preferences : int array (tasks x robots)
+        Each row lists robot indices, most preferred first.
+    allowed : bool array (tasks x robots), optional
+        Pairs that may be assigned; a task with no allowed free robot gets -1.
+
+    Returns
+    -------
+    ndarray of int, one robot index (or -1) per task.
+    """
+    n, m = preferences.shape
+    free = np.ones(m, dtype=bool)
+    out = np.full(n, -1, dtype=np.int64)
+    for i in range(n):
+        for j in preferences[i]:
+            if free[j] and (allowed is None or allowed[i, j]):
+                out[i] = j
+                free[j] = False
+                break
+        if not free.any():
+            break
+    return out
+
+
+def greedy(cov: np.ndarray) -> np.ndarray:
+    """One-round auction: tasks in order, each to its best free robot with coverage > 0."""
+    return sequential(np.argsort(-cov, axis=1, kind="stable"), cov > 0)
+
+
+def hungarian(cov: np.ndarray) -> np.ndarray:
+    """Optimal single-task-robot assignment maximising total coverage.
+
+    Pairs with zero coverage are forbidden; tasks left without a robot (more
+    tasks than robots, or only forbidden pairs) get -1.
+    """
+    n, m = cov.shape
+    out = np.full(n, -1, dtype=np.int64)
+    if n == 0 or m == 0:
+        return out
+    # A forbidden pair costs more than any assignment can gain, so it is only
+    # chosen where nothing else is possible, and then dropped.
+    penalty = float(min(n, m) + 1)
+    cost = np.where(cov > 0, -cov, penalty)
+    rows, cols = linear_sum_assignment(cost)
+    keep = cov[rows, cols] > 0
+    out[rows[keep]] = cols[keep]
+    return out
