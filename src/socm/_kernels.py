@@ -18,12 +18,21 @@ _BLOCK = 1024
 
 @njit(cache=True, nogil=True)
 def _sq_distances(wT, x, out):
-    """out[u] = ||x - w_u||^2, summed over dimensions in order."""
+    """out[u] = ||x - w_u||^2, summed over dimensions in order, four per sweep."""
+    dim, units = wT.shape
     out[:] = 0.0
-    for k in range(wT.shape[0]):
-        xk = x[k]
-        for u in range(wT.shape[1]):
-            t = xk - wT[k, u]
+    k = 0
+    while k + 4 <= dim:
+        x0, x1, x2, x3 = x[k], x[k + 1], x[k + 2], x[k + 3]
+        for u in range(units):
+            t0, t1 = x0 - wT[k, u], x1 - wT[k + 1, u]
+            t2, t3 = x2 - wT[k + 2, u], x3 - wT[k + 3, u]
+            out[u] = (((out[u] + t0 * t0) + t1 * t1) + t2 * t2) + t3 * t3
+        k += 4
+    for j in range(k, dim):  # the remaining dimensions
+        xj = x[j]
+        for u in range(units):
+            t = xj - wT[j, u]
             out[u] += t * t
 
 
@@ -46,6 +55,41 @@ def mean_quantization_error(wT, X):
         _sq_distances(wT, X[i], d)
         total += math.sqrt(d[_argmin(d)])
     return total / X.shape[0]
+
+
+@njit(cache=True, nogil=True)
+def _update_and_measure(wT, x, g, y, d):
+    """Eq. 8 towards ``x`` and, in the same pass, ``d[u] = ||y - w_u||^2`` (eq. 3).
+
+    Four dimensions per sweep over the units, so ``d[u]`` is loaded and stored
+    a quarter as often; the sum still runs over dimensions in order.
+    """
+    dim, units = wT.shape
+    d[:] = 0.0
+    k = 0
+    while k + 4 <= dim:
+        x0, x1, x2, x3 = x[k], x[k + 1], x[k + 2], x[k + 3]
+        y0, y1, y2, y3 = y[k], y[k + 1], y[k + 2], y[k + 3]
+        for u in range(units):
+            gu = g[u]
+            w0 = wT[k, u] + gu * (x0 - wT[k, u])
+            w1 = wT[k + 1, u] + gu * (x1 - wT[k + 1, u])
+            w2 = wT[k + 2, u] + gu * (x2 - wT[k + 2, u])
+            w3 = wT[k + 3, u] + gu * (x3 - wT[k + 3, u])
+            wT[k, u] = w0
+            wT[k + 1, u] = w1
+            wT[k + 2, u] = w2
+            wT[k + 3, u] = w3
+            t0, t1, t2, t3 = y0 - w0, y1 - w1, y2 - w2, y3 - w3
+            d[u] = (((d[u] + t0 * t0) + t1 * t1) + t2 * t2) + t3 * t3
+        k += 4
+    for j in range(k, dim):  # the remaining dimensions
+        xj, yj = x[j], y[j]
+        for u in range(units):
+            w = wT[j, u] + g[u] * (xj - wT[j, u])
+            wT[j, u] = w
+            t = yj - w
+            d[u] += t * t
 
 
 @njit(cache=True, nogil=True)
@@ -75,9 +119,15 @@ def train_online(wT, rows, cols, X, order, start, stop, n_total, sigma0, eta0, t
         eta = eta0 * math.exp(-n / n_total)  # eq. 9, tau2 = N
         two_s2 = 2.0 * sigma * sigma
         # eqs. 4-5: the Gaussian of a squared lattice distance is separable, and
-        # each factor only takes the values exp(-k^2 / 2 sigma^2), k = 0, 1, ...
-        for k in range(gauss.shape[0]):
-            gauss[k] = math.exp(-(k * k) / two_s2)
+        # each factor only takes the values exp(-k^2 / 2 sigma^2) = q^(k^2),
+        # k = 0, 1, ..., built by products: q^(k^2) = q^((k-1)^2) q^(2k-1).
+        q = math.exp(-1.0 / two_s2)
+        q2 = q * q
+        step = q
+        gauss[0] = 1.0
+        for k in range(1, gauss.shape[0]):
+            gauss[k] = gauss[k - 1] * step
+            step *= q2
         for r in range(rows):
             hr[r] = gauss[abs(r - br)]
         for c in range(cols):
@@ -88,16 +138,7 @@ def train_online(wT, rows, cols, X, order, start, stop, n_total, sigma0, eta0, t
         # eq. 8, fused with the distances to the next input (eq. 3), one pass.
         record = qe_interval > 0 and ((n + 1) % qe_interval == 0 or n + 1 == n_total)
         if n + 1 < stop and not record:
-            y = X[order[n + 1]]
-            d[:] = 0.0
-            for k in range(dim):
-                xk = x[k]
-                yk = y[k]
-                for u in range(units):
-                    w = wT[k, u] + g[u] * (xk - wT[k, u])
-                    wT[k, u] = w
-                    t = yk - w
-                    d[u] += t * t
+            _update_and_measure(wT, x, g, X[order[n + 1]], d)
         else:
             for k in range(dim):
                 xk = x[k]
@@ -116,14 +157,18 @@ def _best_units_rows(Q, wT, wsq, normalize, out, start, stop, acc):
     dim = Q.shape[1]
     for i in range(start, stop):
         scale = 1.0
-        if normalize:
-            norm = 0.0
+        if normalize:  # by the largest entry first, so tiny weights cannot underflow
+            peak = 0.0
             for k in range(dim):
-                norm += Q[i, k] * Q[i, k]
-            if norm == 0.0:
+                peak = max(peak, abs(Q[i, k]))
+            if peak == 0.0:
                 out[i] = -1
                 continue
-            scale = 1.0 / math.sqrt(norm)
+            norm = 0.0
+            for k in range(dim):
+                t = Q[i, k] / peak
+                norm += t * t
+            scale = 1.0 / (peak * math.sqrt(norm))
         acc[:] = wsq
         for k in range(dim):
             qk = -2.0 * scale * Q[i, k]

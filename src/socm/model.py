@@ -128,7 +128,8 @@ class SOCM:
     def query_vector(self, task: str | None = None, symbol: str | None = None,
                      requires: Iterable[str] | Mapping[str, float] | None = None
                      ) -> tuple[dict, np.ndarray, dict[str, float]]:
-        """The query, its unit input vector and the requirements it is judged on.
+        """The query, its input vector (eq. 2, not yet normalised) and the
+        requirements it is judged on.
 
         Exactly one of ``task`` (a learned task: symbol and attributes),
         ``symbol`` (symbol code only) or ``requires`` (attribute code only).
@@ -148,13 +149,14 @@ class SOCM:
             return {"symbol": symbol}, symbol_code(scn, symbol), dict(scn.tasks[i].requires)
         weights = requirement_weights(scn, requires)
         x = np.concatenate([np.zeros(len(scn.tasks)), attribute_code(scn, weights)])
-        return {"requires": weights}, normalize_rows(x), weights
+        return {"requires": weights}, x, weights
 
     def allocate(self, task: str | None = None, symbol: str | None = None,
                  requires: Iterable[str] | Mapping[str, float] | None = None) -> Allocation:
         """Allocate one query to the robot whose domain holds its BMU (section III)."""
         query, x, requirements = self.query_vector(task, symbol, requires)
-        bmu = int(self._best_units(x[None, :])[0])
+        bmu = int(self._best_units(x[None, :])[0])  # normalises x as allocate_many does
+        x = normalize_rows(x)
         scn = self.scenario_
         distances = self._robot_distances[bmu]
         order = np.argsort(distances, kind="stable")
@@ -199,9 +201,7 @@ class SOCM:
                                                                        self._wT.shape[0])
             bmu = self._best_units(inputs[idx])
         else:
-            # Normalised here exactly as `allocate` does, so both give the same BMUs.
-            bmu = self._best_units(normalize_rows(self._requirement_rows(requires)),
-                                   attributes_only=True)
+            bmu = self._best_units(self._requirement_rows(requires), attributes_only=True)
             if bmu.size and bmu.min() < 0:
                 row = int(np.flatnonzero(bmu < 0)[0])
                 raise InputError(f"requires row {row} is all zeros: a query needs at least "
