@@ -127,7 +127,8 @@ def test_sklearn_clone_and_params():
 
     som = SelfOrganizingMap(rows=3, cols=2, iterations=10, sigma0=2.5, random_state=4)
     assert som.get_params() == {"rows": 3, "cols": 2, "iterations": 10, "sigma0": 2.5,
-                                "eta0": 0.1, "qe_interval": 50, "random_state": 4}
+                                "eta0": 0.1, "qe_interval": 50, "random_state": 4,
+                                "algorithm": "online"}
     twin = clone(som)
     assert twin is not som and twin.get_params() == som.get_params()
     assert som.set_params(eta0=0.5) is som and som.eta0 == 0.5
@@ -135,7 +136,7 @@ def test_sklearn_clone_and_params():
         som.set_params(radius=3)
     assert repr(SelfOrganizingMap(2, 2)) == (
         "SelfOrganizingMap(rows=2, cols=2, iterations=2000, sigma0=5.0, eta0=0.1, "
-        "qe_interval=50, random_state=None)")
+        "qe_interval=50, random_state=None, algorithm='online')")
 
 
 # -- (c) determinism, chunking, predict, validation ----------------------------------------

@@ -207,3 +207,58 @@ def best_units(Q, wT, wsq, normalize):
     """
     kernel = _best_units_parallel if Q.shape[0] >= 8 * _BLOCK else _best_units_serial
     return kernel(Q, wT, wsq, normalize)
+
+
+# -- batch map (Kohonen 2013) ----------------------------------------------------------
+_ROWS = 1024  # rows per BLAS block of scores: measured fastest of 64..2048 at 400-2500 units
+
+
+def nearest_units(X, W):
+    """Flat BMU of every row of ``X`` against the codebook ``W`` (units, dim), eq. 3.
+
+    Scores ``||w_u||^2 - 2 x.w_u`` order units as the distances do. They come
+    from one BLAS product per block of rows, ``[x, 1] @ [-2 W, ||w||^2]^T``, so
+    the norms are added inside the product rather than in a second pass over
+    the block; ``argmin`` per block then gives ties to the lowest index.
+    """
+    n, dim = X.shape
+    units = W.shape[0]
+    WaT = np.empty((dim + 1, units))
+    np.multiply(W.T, -2.0, out=WaT[:dim])
+    WaT[dim] = np.einsum("ud,ud->u", W, W)
+    rows = max(1, min(_ROWS, n, (1 << 22) // units))  # a block holds at most 4M scores
+    block = np.ones((rows, dim + 1))
+    scores = np.empty((rows, units))
+    out = np.empty(n, dtype=np.int64)
+    for start in range(0, n, rows):
+        m = min(rows, n - start)
+        block[:m, :dim] = X[start:start + m]
+        np.matmul(block[:m], WaT, out=scores[:m])
+        scores[:m].argmin(axis=1, out=out[start:start + m])
+    return out
+
+
+@njit(cache=True, nogil=True)
+def unit_sums(X, bmu, units):
+    """Per-unit sum of the inputs mapped to it and their count, in input order."""
+    sums = np.zeros((units, X.shape[1]))
+    counts = np.zeros(units)
+    for i in range(X.shape[0]):
+        u = bmu[i]
+        counts[u] += 1.0
+        for k in range(X.shape[1]):
+            sums[u, k] += X[i, k]
+    return sums, counts
+
+
+@njit(cache=True, nogil=True)
+def mean_distance_to(X, W, bmu):
+    """Mean of ``||x_i - w_bmu_i||`` (eq. 10 with the BMUs given), summed in order."""
+    total = 0.0
+    for i in range(X.shape[0]):
+        s = 0.0
+        for k in range(X.shape[1]):
+            t = X[i, k] - W[bmu[i], k]
+            s += t * t
+        total += math.sqrt(s)
+    return total / X.shape[0]

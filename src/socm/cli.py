@@ -22,9 +22,11 @@ from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Table
 
+from .encoding import capability_matrix, requirement_matrix
 from .errors import InputError
+from .generate import generate_scenario
 from .model import SOCM
-from .modelfile import atomic_path, check_output_path
+from .outputs import atomic_path, check_output_dir, check_output_path
 from .scenario import BUILTIN, load_scenario
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
@@ -143,12 +145,59 @@ def validate_cmd(source: Annotated[str, typer.Argument(help="A scenario file (or
     out.print(table)
 
 
+@app.command("generate")
+def generate_cmd(
+    output: Annotated[Path, typer.Option("-o", "--output", help="Scenario file to write "
+                                         "(.yaml, .yml or .json).")],
+    tasks: Annotated[int, typer.Option(min=1, help="Number of tasks.")],
+    features: Annotated[int, typer.Option(min=1, help="Number of features.")],
+    robots: Annotated[int, typer.Option(min=1, help="Number of robots.")],
+    density: Annotated[float, typer.Option(
+        min=0.0, max=1.0, help="Probability that a task requires, or a robot has, a "
+                               "feature.")] = 0.3,
+    overlap: Annotated[float, typer.Option(
+        min=0.0, max=1.0, help="Probability that a robot's feature is copied from a pattern "
+                               "shared by all robots (0: independent, 1: identical).")] = 0.3,
+    weighted: Annotated[bool, typer.Option("--weighted", help="Weights 0.10 to 1.00 instead "
+                                                              "of 1.")] = False,
+    seed: Annotated[int, typer.Option(min=0, help="Seed of the generator.")] = 0,
+    name: Annotated[str | None, typer.Option(help="Scenario name (default: "
+                                                  "generated-tT-fF-rR-sS).")] = None,
+) -> None:
+    """Generate a random scenario of any size and write it as YAML or JSON."""
+    from .baselines import coverage
+
+    suffix = output.suffix.lower()
+    if suffix not in (".yaml", ".yml", ".json"):
+        raise typer.BadParameter(f"scenario files end in .yaml, .yml or .json, got '{output}'",
+                                 param_hint="'-o' / '--output'")
+    check_output_path(output)
+    scn = generate_scenario(tasks, features, robots, density=density, overlap=overlap,
+                            weighted=weighted, seed=seed, name=name)
+    text = scn.to_json() + "\n" if suffix == ".json" else scn.to_yaml()
+    with atomic_path(output) as tmp:
+        tmp.write_text(text, encoding="utf-8")
+    R, C = requirement_matrix(scn) > 0, capability_matrix(scn) > 0
+    # Coverage of the presence patterns is exactly 1 when a robot has every required feature.
+    doable = coverage(R, C).max(axis=1) == 1.0
+    out.print(f"wrote {output}: {tasks} tasks, {features} features, {robots} robots; "
+              f"{R.sum(axis=1).mean():.2f} requirements per task, "
+              f"{C.sum(axis=1).mean():.2f} capabilities per robot (means); "
+              f"{doable.mean():.1%} of tasks have a robot with every required feature")
+
+
+class Algorithm(StrEnum):
+    online = "online"
+    batch = "batch"
+
+
 @app.command("train")
 def train_cmd(
     scenario: Annotated[str, typer.Argument(help="Scenario file or built-in name.")],
     output: Annotated[Path, typer.Option("-o", "--output", help="Model file to write (.npz).")],
     seed: Annotated[int, typer.Option(min=0, help="Seed of the map's random generator.")] = 0,
-    iterations: Annotated[int, typer.Option(min=1, help="N, online iterations.")] = 2000,
+    iterations: Annotated[int, typer.Option(
+        min=1, help="N: online iterations, or batch epochs.")] = 2000,
     sigma0: Annotated[float, typer.Option(
         callback=_above(1.0), help="Initial neighbourhood radius (> 1).")] = 5.0,
     eta0: Annotated[float, typer.Option(
@@ -157,6 +206,9 @@ def train_cmd(
     cols: Annotated[int | None, typer.Option(min=1, help="Lattice columns.")] = None,
     domains: Annotated[Domains, typer.Option(help="How units are handed to robots.")
                        ] = Domains.unit,
+    algorithm: Annotated[Algorithm, typer.Option(
+        help="Training rule: online updates (the paper's) or Kohonen's batch map.")
+                         ] = Algorithm.online,
 ) -> None:
     """Train a map on a scenario and save the model."""
     _model_path(output)
@@ -164,10 +216,11 @@ def train_cmd(
         raise InputError("give both --rows and --cols, or neither")
     scn = load_scenario(scenario)
     model = SOCM(rows=rows, cols=cols, iterations=iterations, sigma0=sigma0, eta0=eta0,
-                 random_state=seed, domains=domains.value)
+                 random_state=seed, domains=domains.value, algorithm=algorithm.value)
     som = model.make_map(scn)
     dim = len(scn.tasks) + len(scn.features)
-    work = iterations * (som.rows * som.cols) * dim
+    per_step = len(scn.tasks) if algorithm is Algorithm.batch else 1  # inputs per iteration
+    work = iterations * per_step * (som.rows * som.cols) * dim
     bar, advance = _progress("training", work >= _PROGRESS_WORK and err.is_terminal)
     start = time.perf_counter()
     if bar is None:
@@ -183,6 +236,7 @@ def train_cmd(
     table.add_column("value")
     for key, value in (
         ("lattice", "{} x {}".format(*model.lattice_shape)),
+        ("algorithm", algorithm.value),
         ("iterations", str(iterations)),
         ("sigma0 / eta0", f"{sigma0} / {eta0}"),
         ("seed", str(seed)),
@@ -263,7 +317,7 @@ def reproduce_cmd(
                                                    "counts (0: none).")] = 100,
 ) -> None:
     """Reproduce the paper's results: figures 2-8, report.md and report.json."""
-    from .reproduce import check_output_dir, run_reproduction, write_reproduction
+    from .reproduce import run_reproduction, write_reproduction
 
     check_output_dir(out_dir)
     bar, advance = _progress(f"retraining {seeds} seeds", seeds > 0 and err.is_terminal)
@@ -286,6 +340,40 @@ def reproduce_cmd(
                       t["paper_nearest_task"], *extra)
     out.print(table)
     out.print(f"wrote {len(written)} files to {out_dir}/")
+
+
+@app.command("bench")
+def bench_cmd(
+    quick: Annotated[bool, typer.Option("--quick", help="A small run (under a minute).")
+                     ] = False,
+    out_dir: Annotated[Path, typer.Option("--out", help="Directory for bench.md, bench.json "
+                                                        "and the plots.")] = Path("bench"),
+    as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
+) -> None:
+    """Evaluate the SOCM against direct, oracle, greedy and Hungarian allocation."""
+    from .evaluation import FULL, QUICK, bench_markdown, run_bench, write_bench
+
+    check_output_dir(out_dir)
+    plan = QUICK if quick else FULL
+    if not as_json:
+        out.print(f"bench: {plan.describe()}")
+    with Progress(TextColumn("{task.description}"), BarColumn(),
+                  TextColumn("{task.completed}/{task.total}"), console=err, transient=True,
+                  disable=not err.is_terminal) as bar:
+        tasks: dict[str, int] = {}
+
+        def advance(stage: str, done: int, total: int) -> None:
+            if stage not in tasks:
+                tasks[stage] = bar.add_task(stage, total=total)
+            bar.update(tasks[stage], completed=done)
+
+        result = run_bench(plan, quick, progress=advance)
+    write_bench(result, out_dir)
+    if as_json:
+        sys.stdout.write(json.dumps(result) + "\n")
+    else:
+        sys.stdout.write(bench_markdown(result))
+        out.print(f"wrote bench.md, bench.json, agreement.png and scaling.png to {out_dir}/")
 
 
 def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:

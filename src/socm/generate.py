@@ -4,11 +4,16 @@ Requirements and capabilities are Bernoulli(``density``) per feature. Robots
 share a common base pattern: each of a robot's features is copied from the
 base with probability ``overlap`` and drawn on its own otherwise, so
 ``overlap=0`` gives independent robots and ``overlap=1`` identical ones. Every
-task requires at least one feature and every robot has at least one. With
-``weighted``, each present entry gets a weight in [0.1, 1] (two decimals).
+task requires at least one feature and every robot has at least one (an empty
+row gets one feature at random; the base pattern too, so ``overlap=1`` gives
+identical robots even at ``density=0``). With ``weighted``, each present entry
+gets a weight drawn uniformly from 0.10, 0.11, ..., 1.00; a feature copied from
+the base copies its weight too.
 """
 
 from __future__ import annotations
+
+from numbers import Integral, Real
 
 import numpy as np
 
@@ -20,11 +25,15 @@ __all__ = ["generate_matrices", "generate_scenario", "random_requirements"]
 _GROUPS = ("sensor", "actuator", "descriptor")
 
 
-def _check(name: str, value, low, high=None) -> None:
-    ok = isinstance(value, int | float) and not isinstance(value, bool) and value >= low
-    if not ok or (high is not None and value > high):
-        bound = f"in [{low}, {high}]" if high is not None else f">= {low}"
-        raise InputError(f"{name} must be {bound}, got {value!r}")
+def _check_size(name: str, value, low: int = 1) -> None:
+    if not isinstance(value, Integral) or isinstance(value, bool) or value < low:
+        raise InputError(f"{name} must be an integer >= {low}, got {value!r}")
+
+
+def _check_share(name: str, value) -> None:
+    # `not 0 <= value <= 1` also rejects nan.
+    if not isinstance(value, Real) or isinstance(value, bool) or not 0 <= value <= 1:
+        raise InputError(f"{name} must be a number in [0, 1], got {value!r}")
 
 
 def _at_least_one(M: np.ndarray, rng: np.random.Generator) -> np.ndarray:
@@ -36,12 +45,16 @@ def _at_least_one(M: np.ndarray, rng: np.random.Generator) -> np.ndarray:
 def _weights(M: np.ndarray, rng: np.random.Generator, weighted: bool) -> np.ndarray:
     if not weighted:
         return M.astype(np.float64)
-    return np.where(M, np.round(rng.uniform(0.1, 1.0, size=M.shape), 2), 0.0)
+    # k / 100 is the float nearest to the two-decimal number, as a file would hold it.
+    return np.where(M, rng.integers(10, 101, size=M.shape) / 100, 0.0)
 
 
 def random_requirements(n: int, features: int, density: float = 0.3,
                         weighted: bool = False, seed=None) -> np.ndarray:
     """``n`` random requirement rows (n x features), each with at least one feature."""
+    _check_size("n", n, 0)
+    _check_size("features", features)
+    _check_share("density", density)
     rng = np.random.default_rng(seed)
     return _weights(_at_least_one(rng.random((n, features)) < density, rng), rng, weighted)
 
@@ -50,18 +63,21 @@ def generate_matrices(tasks: int, features: int, robots: int, density: float = 0
                       overlap: float = 0.3, weighted: bool = False, seed=0
                       ) -> tuple[np.ndarray, np.ndarray]:
     """Requirement (tasks x features) and capability (robots x features) weights."""
-    for name, value, low in (("tasks", tasks, 1), ("features", features, 1),
-                             ("robots", robots, 1)):
-        _check(name, value, low)
-    _check("density", density, 0.0, 1.0)
-    _check("overlap", overlap, 0.0, 1.0)
-    rng = np.random.default_rng(seed)
-    base = rng.random(features) < density
+    for name, value in (("tasks", tasks), ("features", features), ("robots", robots)):
+        _check_size(name, value)
+    _check_share("density", density)
+    _check_share("overlap", overlap)
+    # Independent streams, so the tasks do not change with the number of robots.
+    rng, task_rng = np.random.default_rng(seed).spawn(2)
+    base = _at_least_one(rng.random((1, features)) < density, rng)
     own = rng.random((robots, features)) < density
     shared = rng.random((robots, features)) < overlap
     caps = _at_least_one(np.where(shared, base, own), rng)
-    reqs = _at_least_one(rng.random((tasks, features)) < density, rng)
-    return _weights(reqs, rng, weighted), _weights(caps, rng, weighted)
+    reqs = _at_least_one(task_rng.random((tasks, features)) < density, task_rng)
+    R = _weights(reqs, task_rng, weighted)
+    # A feature copied from the base also copies its weight.
+    C = np.where(shared & base, _weights(base, rng, weighted), _weights(caps, rng, weighted))
+    return R, C
 
 
 def _entries(names: list[str], row: np.ndarray, weighted: bool):
@@ -87,12 +103,16 @@ def generate_scenario(tasks: int, features: int, robots: int, density: float = 0
     weighted : bool
         Weights in [0.1, 1] instead of 1.
     seed : int or None
+    name : str, optional
+        The scenario's name (default: ``generated-t{tasks}-f{features}-r{robots}-s{seed}``).
     """
+    if name is not None and (not isinstance(name, str) or not name.strip()):
+        raise InputError(f"name must be a non-empty string, got {name!r}")
     R, C = generate_matrices(tasks, features, robots, density, overlap, weighted, seed)
     fw, tw, rw = len(str(features - 1)), len(str(tasks - 1)), len(str(robots - 1))
     fnames = [f"f{j:0{fw}d}" for j in range(features)]
     data = {
-        "name": name or f"generated-t{tasks}-f{features}-r{robots}-s{seed}",
+        "name": name if name is not None else f"generated-t{tasks}-f{features}-r{robots}-s{seed}",
         "features": [{"name": n, "group": _GROUPS[j * 3 // features]}
                      for j, n in enumerate(fnames)],
         "tasks": [{"id": f"T{i:0{tw}d}", "requires": _entries(fnames, R[i], weighted)}

@@ -45,6 +45,10 @@ class SOCM:
         weights of the task's BMU.
     qe_interval : int
         Iterations between recorded quantization errors (Fig. 3).
+    algorithm : {"online", "batch"}
+        The map's training rule: the paper's online updates (default), or
+        Kohonen's batch map with ``iterations`` epochs (see
+        :class:`~socm.som.SelfOrganizingMap`).
 
     Attributes
     ----------
@@ -59,7 +63,8 @@ class SOCM:
     """
 
     def __init__(self, rows=None, cols=None, iterations=2000, sigma0=5.0, eta0=0.1,
-                 random_state=None, domains: DomainMode = "unit", qe_interval=50):
+                 random_state=None, domains: DomainMode = "unit", qe_interval=50,
+                 algorithm="online"):
         self.rows = rows
         self.cols = cols
         self.iterations = iterations
@@ -68,10 +73,12 @@ class SOCM:
         self.random_state = random_state
         self.domains = domains
         self.qe_interval = qe_interval
+        self.algorithm = algorithm
 
     def get_params(self) -> dict:
         return {k: getattr(self, k) for k in ("rows", "cols", "iterations", "sigma0", "eta0",
-                                              "random_state", "domains", "qe_interval")}
+                                              "random_state", "domains", "qe_interval",
+                                              "algorithm")}
 
     def make_map(self, scenario: Scenario) -> SelfOrganizingMap:
         """The untrained map for ``scenario``; an unset lattice is sized by eq. 1
@@ -207,6 +214,12 @@ class SOCM:
                 raise InputError(f"requires row {row} is all zeros: a query needs at least "
                                  "one feature")
         return BatchAllocation(robot=self.domains_[bmu], bmu=bmu)
+
+    def robot_ranking(self, bmu: np.ndarray) -> np.ndarray:
+        """Robot indices, nearest first, for each flat BMU (the ``ranking`` of
+        :meth:`allocate`, as an array of shape (n, robots))."""
+        self._check_fitted()
+        return np.argsort(self._robot_distances[np.asarray(bmu)], axis=1, kind="stable")
 
     def _requirement_rows(self, requires) -> np.ndarray:
         scn = self.scenario_

@@ -9,63 +9,23 @@ arrays, which load with ``allow_pickle=False``.
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 import warnings
 import zipfile
 import zlib
-from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
 
 from .errors import InputError, ModelFileError, ScenarioError
+from .outputs import atomic_path
 from .scenario import ScenarioWarning, validate_scenario
 
-__all__ = ["FORMAT", "VERSION", "atomic_path", "check_output_path", "load_model", "save_model"]
+__all__ = ["FORMAT", "VERSION", "load_model", "save_model"]
 
 FORMAT = "socm-model"
 VERSION = 1
 _ZIP_MAGIC = b"PK\x03\x04"
 _MEMBERS = ("format", "version", "weights", "qe_history", "params", "scenario")
-
-
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
-
-
-def check_output_path(path: str | Path) -> Path:
-    """Fail early, before any work, if ``path`` cannot be written as a file."""
-    path = Path(path)
-    if not path.parent.is_dir():
-        raise InputError(f"{path}: directory '{path.parent}' does not exist")
-    if path.is_dir():
-        raise InputError(f"{path}: is a directory")
-    return path
-
-
-@contextmanager
-def atomic_path(path: str | Path):
-    """Yield a temporary path beside ``path``; move it into place only on success.
-
-    A failure leaves nothing behind: no partial output file.
-    """
-    path = check_output_path(path)
-    try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=path.suffix,
-                                   dir=path.parent)
-    except OSError as exc:
-        raise InputError(f"{path}: cannot write here ({exc.strerror})") from None
-    os.close(fd)
-    try:
-        yield Path(tmp)
-        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes it private; give it the usual mode
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
 
 
 def _arrays(model) -> dict[str, np.ndarray]:
@@ -108,7 +68,8 @@ def _read_members(path: Path) -> dict[str, np.ndarray]:
         raise
     except FileNotFoundError:
         raise ModelFileError(f"{path}: no such model file") from None
-    except (OSError, ValueError, EOFError, zipfile.BadZipFile, KeyError, zlib.error) as exc:
+    except (OSError, ValueError, EOFError, NotImplementedError, zipfile.BadZipFile, KeyError,
+            zlib.error) as exc:
         reason = str(exc).splitlines()[0] if str(exc) else exc.__class__.__name__
         raise ModelFileError(f"{path}: not a readable socm model file ({reason})") from None
 

@@ -27,6 +27,8 @@ if TYPE_CHECKING:
     from .model import SOCM
 
 __all__ = [
+    "agreement_figure",
+    "scaling_figure",
     "border_segments",
     "contextual_map_figure",
     "domains_figure",
@@ -319,3 +321,66 @@ def save_figure(fig: Figure, path: str | Path, dpi: int = DPI) -> Path:
     _freeze_layout(fig)
     fig.savefig(path, format="png", dpi=dpi, metadata={"Software": None})
     return path
+
+
+def agreement_figure(spread: dict) -> Figure:
+    """Agreement with the oracle by query kind and method (``socm bench``).
+
+    Parameters
+    ----------
+    spread : dict
+        ``{method: {kind: {"mean", "min", "max", ...}}}`` as in the bench
+        result; a kind a method cannot answer (mean ``None``) is left out.
+    """
+    kinds = ("learned", "symbol_only", "novel")
+    methods = list(spread)
+    fig = Figure(figsize=(7.0, 4.0), dpi=DPI, layout="constrained")
+    ax = fig.add_subplot()
+    width = 0.8 / len(methods)
+    for j, method in enumerate(methods):
+        for i, kind in enumerate(kinds):
+            s = spread[method].get(kind)
+            if not s or s["mean"] is None:
+                continue
+            x = i + (j - (len(methods) - 1) / 2) * width
+            err = [[s["mean"] - s["min"]], [s["max"] - s["mean"]]]
+            ax.bar(x, s["mean"], width, yerr=err, capsize=2, color=f"C{j}",
+                   label=method if method not in ax.get_legend_handles_labels()[1] else None)
+    ax.legend(loc="lower right", fontsize=8)
+    ax.set_xticks(range(len(kinds)), [k.replace("_", " ") for k in kinds])
+    ax.set_ylabel("agreement with the oracle")
+    ax.set_ylim(0, 1.05)
+    ax.set_title("Which robot? Agreement with the best-coverage robot (min-max bars)")
+    ax.grid(axis="y", alpha=0.3)
+    return _freeze_layout(fig)
+
+
+def scaling_figure(scaling: dict) -> Figure:
+    """Training and allocation time against tasks, features and lattice size (log axes)."""
+    fig = Figure(figsize=(12.0, 4.0), dpi=DPI, layout="constrained")
+    axes = fig.subplots(1, 3)
+    for ax, axis in zip(axes[:2], ("tasks", "features"), strict=True):
+        rows = scaling[axis]
+        x = [r[axis] for r in rows]
+        ax.loglog(x, [r["train_seconds"] for r in rows], "o-", label="train (s)")
+        ax.loglog(x, [r["allocate_seconds"] for r in rows], "s-", label="allocate (s/query)")
+        ax.set_xlabel(f"{axis} (lattice by eq. 1)")
+        ax.set_ylabel("seconds")
+        ax.set_title(f"SOCM time against {axis}")
+    ax = axes[2]
+    inputs = sorted({(r["inputs"], r["dim"]) for r in scaling["lattice"]})
+    for k, (n, d) in enumerate(inputs):
+        rows = [r for r in scaling["lattice"] if (r["inputs"], r["dim"]) == (n, d)]
+        units = [r["lattice"] ** 2 for r in rows]
+        ax.loglog(units, [r["train_seconds"] for r in rows], "o-", color=f"C{k}",
+                  label=f"socm {n:,}x{d}")
+        if all("minisom_train_seconds" in r for r in rows):
+            ax.loglog(units, [r["minisom_train_seconds"] for r in rows], "x--", color=f"C{k}",
+                      label=f"MiniSom {n:,}x{d}")
+    ax.set_xlabel("lattice units")
+    ax.set_ylabel("online training (s)")
+    ax.set_title("Training against lattice size")
+    for ax in axes:
+        ax.grid(alpha=0.3, which="both")
+        ax.legend(fontsize=7)
+    return _freeze_layout(fig)

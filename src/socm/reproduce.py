@@ -9,9 +9,6 @@ each answer comes out; :func:`write_reproduction` writes the figures and
 from __future__ import annotations
 
 import json
-import os
-import shutil
-import tempfile
 import time
 from collections import Counter
 from collections.abc import Callable
@@ -21,8 +18,8 @@ from pathlib import Path
 import numpy as np
 
 from .encoding import task_inputs
-from .errors import InputError
 from .model import SOCM
+from .outputs import staged_directory
 from .scenario import load_scenario
 
 __all__ = ["PAPER", "PAPER_TESTS", "Reproduction", "run_reproduction", "write_reproduction"]
@@ -277,34 +274,12 @@ def _differences(result: Reproduction) -> list[str]:
     return out
 
 
-def check_output_dir(out_dir: str | Path) -> Path:
-    """Fail early, before any work, if ``out_dir`` cannot become the output directory."""
-    out_dir = Path(out_dir)
-    if out_dir.exists() and not out_dir.is_dir():
-        raise InputError(f"{out_dir}: exists and is not a directory")
-    parent = out_dir.absolute().parent
-    if not parent.is_dir():
-        raise InputError(f"{out_dir}: parent directory '{parent}' does not exist")
-    return out_dir
-
-
 def write_reproduction(result: Reproduction, out_dir: str | Path) -> list[Path]:
     """Write the figures and reports into ``out_dir``; all or nothing."""
-    out_dir = check_output_dir(out_dir)
-    try:
-        staging = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", dir=out_dir.absolute().parent))
-    except OSError as exc:
-        raise InputError(f"{out_dir}: cannot write here ({exc.strerror})") from None
-    try:
+    with staged_directory(out_dir) as staging:
         _figures(result, staging)
         (staging / "report.md").write_text(report_markdown(result), encoding="utf-8")
         (staging / "report.json").write_text(json.dumps(result.to_json(), indent=2) + "\n",
                                              encoding="utf-8")
-        out_dir.mkdir(exist_ok=True)
-        written = []
-        for f in sorted(staging.iterdir()):
-            os.replace(f, out_dir / f.name)
-            written.append(out_dir / f.name)
-        return written
-    finally:
-        shutil.rmtree(staging, ignore_errors=True)
+        names = sorted(f.name for f in staging.iterdir())
+    return [Path(out_dir) / n for n in names]

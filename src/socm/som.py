@@ -1,7 +1,8 @@
 """The Kohonen map of the paper (section II.A-C, equations 1 and 3-10).
 
-:class:`SelfOrganizingMap` is a general online SOM with the paper's schedules,
-written to the scikit-learn estimator contract (parameters stored untouched by
+:class:`SelfOrganizingMap` is a general SOM with the paper's schedules, trained
+online (the paper's rule) or as Kohonen's batch map, written to the
+scikit-learn estimator contract (parameters stored untouched by
 the constructor, ``fit`` returns ``self``, fitted attributes end in ``_``)
 without importing scikit-learn.
 """
@@ -120,7 +121,7 @@ def _as_matrix(X, name: str = "X") -> np.ndarray:
 
 
 class SelfOrganizingMap:
-    """Online Kohonen map with the paper's schedules.
+    """Kohonen map with the paper's schedules, trained online or as a batch map.
 
     Parameters
     ----------
@@ -129,16 +130,29 @@ class SelfOrganizingMap:
         n_features`` observations by eq. 1. (:class:`~socm.SOCM` counts tasks x
         features instead, the paper's ``Obs``: 10 x 13 -> 8 x 8.)
     iterations : int
-        ``N``, the number of online updates (one random input each).
+        ``N``: the number of online updates (one random input each), or with
+        ``algorithm="batch"`` the number of epochs (full passes over the data).
     sigma0 : float
         Initial neighbourhood radius (> 1, since ``tau1 = N / log(sigma0)``).
     eta0 : float
-        Initial learning rate, in (0, 1].
+        Initial learning rate, in (0, 1]. Unused by the batch map (validated all
+        the same).
     qe_interval : int
-        Record the quantization error every ``qe_interval`` iterations (and
-        after the last); 0 records nothing.
+        Record the quantization error every ``qe_interval`` iterations (epochs
+        for the batch map) and after the last; 0 records nothing.
     random_state : int, numpy.random.Generator or None
         Seed of the generator that draws the initial weights and the input order.
+    algorithm : {"online", "batch"}
+        ``"online"`` (default): the paper's rule, eqs. 3-9, one input per
+        iteration. ``"batch"``: Kohonen's batch map ("Essentials of the
+        self-organizing map", Neural Networks 37, 2013): in epoch ``e`` every
+        input's BMU is found with the current weights, then every unit is set
+        to the neighbourhood-weighted mean of the inputs,
+        ``w_u = sum_i h(u, bmu_i) x_i / sum_i h(u, bmu_i)``, with the Gaussian
+        ``h`` of eq. 4 at ``sigma(e)`` (eq. 6, ``N`` = epochs). There is no
+        learning rate; a unit whose denominator is 0 (or underflows below the
+        smallest normal float) keeps its weights. The initial weights are the
+        online ones for the same seed.
 
     Attributes
     ----------
@@ -150,7 +164,7 @@ class SelfOrganizingMap:
     """
 
     def __init__(self, rows=None, cols=None, iterations=2000, sigma0=5.0, eta0=0.1,
-                 qe_interval=50, random_state=None):
+                 qe_interval=50, random_state=None, algorithm="online"):
         self.rows = rows
         self.cols = cols
         self.iterations = iterations
@@ -158,6 +172,7 @@ class SelfOrganizingMap:
         self.eta0 = eta0
         self.qe_interval = qe_interval
         self.random_state = random_state
+        self.algorithm = algorithm
 
     # -- scikit-learn parameter protocol ------------------------------------------------
     @classmethod
@@ -209,6 +224,8 @@ class SelfOrganizingMap:
                              f"got {self.sigma0!r}")
         if not (isinstance(self.eta0, int | float) and 0 < self.eta0 <= 1):
             raise ValueError(f"eta0 must be a number in (0, 1], got {self.eta0!r}")
+        if not (isinstance(self.algorithm, str) and self.algorithm in ("online", "batch")):
+            raise ValueError(f"algorithm must be 'online' or 'batch', got {self.algorithm!r}")
         return int(rows), int(cols)
 
     def initial_state(self, n_samples: int, n_features: int) -> tuple[np.ndarray, np.ndarray]:
@@ -225,7 +242,7 @@ class SelfOrganizingMap:
 
     def fit(self, X, y=None, initial_weights=None, order=None,
             progress: Callable[[int, int], None] | None = None) -> SelfOrganizingMap:
-        """Train online for ``iterations`` steps.
+        """Train for ``iterations`` online steps, or batch epochs (see ``algorithm``).
 
         Parameters
         ----------
@@ -237,12 +254,16 @@ class SelfOrganizingMap:
             The input index used at each iteration (length ``iterations``),
             instead of drawing it; with ``initial_weights`` this fixes the run
             completely, for cross-checks against another implementation.
+            Online only: the batch map uses every input in every epoch.
         progress : callable(done, total), optional
             Called as training advances (for progress bars).
         """
         X = _as_matrix(X)
         n_samples, n_features = X.shape
         weights, drawn = self.initial_state(n_samples, n_features)
+        if order is not None and self.algorithm == "batch":
+            raise ValueError("order is for algorithm='online'; the batch map uses every "
+                             "input in every epoch")
         if initial_weights is not None:
             initial_weights = np.asarray(initial_weights, dtype=np.float64)
             if initial_weights.shape != weights.shape:
@@ -256,6 +277,8 @@ class SelfOrganizingMap:
                 raise ValueError(f"order must hold {self.iterations} integer indices in "
                                  f"[0, {n_samples})")
             drawn = order
+        if self.algorithm == "batch":
+            return self._fit_batch(X, weights, progress)
         rows, cols = weights.shape[:2]
         N = self.iterations
         wT = np.ascontiguousarray(weights.reshape(rows * cols, n_features).T)
@@ -273,6 +296,41 @@ class SelfOrganizingMap:
         self.weights_ = np.ascontiguousarray(wT.T).reshape(rows, cols, n_features)
         self.qe_history_ = qe
         self.n_features_in_ = n_features
+        return self
+
+    def _fit_batch(self, X, weights, progress) -> SelfOrganizingMap:
+        """Kohonen's batch map, ``iterations`` epochs (see the class docstring).
+
+        The Gaussian of a squared lattice distance is a product of a row and a
+        column factor, so the neighbourhood sums over all units are two small
+        products, ``Hr (S as rows x cols x dim) Hc``, not a units x units matrix.
+        The BMUs found for the next epoch also give the quantization error of
+        the weights just set.
+        """
+        rows, cols, dim = weights.shape
+        N, interval = self.iterations, self.qe_interval
+        W = np.array(weights, dtype=np.float64).reshape(rows * cols, dim)
+        grid = (np.arange(rows), np.arange(cols))
+        qe = []
+        bmu = _kernels.nearest_units(X, W)
+        for e in range(N):
+            two_s2 = 2.0 * float(sigma(e, N, float(self.sigma0))) ** 2  # eq. 6
+            Hr, Hc = (np.exp(-np.subtract.outer(k, k) ** 2 / two_s2) for k in grid)  # eq. 4
+            sums, counts = _kernels.unit_sums(X, bmu, rows * cols)
+            num = Hc @ (Hr @ sums.reshape(rows, cols * dim)).reshape(rows, cols, dim)
+            den = Hr @ counts.reshape(rows, cols) @ Hc
+            updated = den >= np.finfo(np.float64).tiny  # the others keep their weights
+            W.reshape(rows, cols, dim)[updated] = num[updated] / den[updated][:, None]
+            record = interval > 0 and ((e + 1) % interval == 0 or e + 1 == N)
+            if e + 1 < N or record:
+                bmu = _kernels.nearest_units(X, W)
+            if record:
+                qe.append(_kernels.mean_distance_to(X, W, bmu))
+            if progress is not None:
+                progress(e + 1, N)
+        self.weights_ = W.reshape(rows, cols, dim)
+        self.qe_history_ = np.array(qe, dtype=np.float64)
+        self.n_features_in_ = dim
         return self
 
     # -- using a fitted map ------------------------------------------------------------

@@ -1,0 +1,457 @@
+"""Evaluation: the SOCM against reference allocators on generated scenarios.
+
+For every generated scenario and every seed, each method answers three kinds
+of query: the learned tasks (symbol + attributes), their bare symbols, and
+novel requirement-only queries drawn from the same generator. Metrics:
+
+- ``learned`` / ``symbol_only`` / ``novel``: agreement with the oracle (the
+  chosen robot is one of those with the largest weighted coverage);
+- ``coverage``: mean weighted coverage of the chosen robot (all queries);
+- ``infeasible_flagged``: share of queries no robot can fully do that the
+  method reports as not fully covered;
+- ``feasible_served``: share of queries some robot can fully do that go to
+  such a robot;
+- ``batch_coverage`` / ``batch_gap``: the scenario's tasks as one batch under
+  the single-task-robot constraint, total coverage and its shortfall from the
+  Hungarian optimum, ``(optimum - total) / optimum``;
+- ``stability``: for each query, the share of seeds that give the most common
+  answer, averaged over queries (1 for deterministic methods);
+- ``train_seconds`` and ``allocate_seconds`` (per query).
+
+Every averaged figure comes with its min / median / max over the runs (one
+run = one scenario with one seed).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from . import baselines
+from .encoding import capability_matrix, requirement_matrix
+from .generate import generate_scenario, random_requirements
+from .model import SOCM
+
+__all__ = ["FULL", "KINDS", "METHODS", "QUICK", "BenchPlan", "batch_gap", "chosen_coverage",
+           "evaluate", "in_best", "plan_cases", "run_bench", "scaling", "stability"]
+
+METHODS = ("socm", "direct", "oracle", "greedy", "hungarian")
+KINDS = ("learned", "symbol_only", "novel")
+#: Methods that need a query's requirements cannot answer a bare symbol.
+_NEEDS_REQUIREMENTS = ("direct", "greedy", "hungarian")
+
+
+@dataclass(frozen=True)
+class BenchPlan:
+    """What one ``socm bench`` run evaluates."""
+
+    scenarios: tuple[dict, ...]
+    seeds: int
+    novel: int
+    lattices: tuple[int, ...]
+    inputs: tuple[tuple[int, int], ...]
+    scaling_iterations: int
+    tasks_axis: tuple[int, ...]
+    features_axis: tuple[int, ...]
+    minisom_max_inputs: int = 100_000
+
+    def describe(self) -> str:
+        return (f"{len(self.scenarios)} scenarios x {self.seeds} seeds, {self.novel} novel "
+                f"queries each; scaling on lattices {', '.join(f'{n}x{n}' for n in self.lattices)}"
+                f" and inputs {', '.join(f'{n:,}x{d}' for n, d in self.inputs)}")
+
+
+def _grid(sizes, densities, overlaps, per: int) -> tuple[dict, ...]:
+    specs = []
+    for tasks, features, robots in sizes:
+        for density in densities:
+            for overlap in overlaps:
+                for _ in range(per):
+                    specs.append(dict(tasks=tasks, features=features, robots=robots,
+                                      density=density, overlap=overlap, seed=len(specs)))
+    return tuple(specs)
+
+
+QUICK = BenchPlan(
+    scenarios=_grid([(10, 13, 3), (30, 20, 6)], [0.3, 0.5], [0.3], 1),
+    seeds=5, novel=100, lattices=(8, 16), inputs=((1_000, 16), (10_000, 32)),
+    scaling_iterations=2_000, tasks_axis=(10, 30, 100), features_axis=(8, 16, 32),
+)
+FULL = BenchPlan(
+    scenarios=_grid([(10, 13, 3), (20, 16, 5), (50, 24, 8), (100, 32, 12)], [0.3, 0.5],
+                    [0.0, 0.5], 2),
+    seeds=20, novel=500, lattices=(8, 16, 32, 50),
+    inputs=((1_000, 16), (10_000, 32), (100_000, 64)),
+    scaling_iterations=10_000, tasks_axis=(10, 30, 100, 300, 1000),
+    features_axis=(8, 16, 32, 64, 128),
+)
+
+
+def _summary(values) -> dict:
+    v = np.asarray([x for x in values if x is not None], dtype=float)
+    if v.size == 0:
+        return {"mean": None, "min": None, "median": None, "max": None}
+    return {"mean": float(v.mean()), "min": float(v.min()), "median": float(np.median(v)),
+            "max": float(v.max())}
+
+
+def in_best(best: np.ndarray, chosen: np.ndarray) -> np.ndarray:
+    """Per query: is the chosen robot (an index; -1 for none) one of the ``best``.
+
+    ``best`` is a boolean (queries x robots) matrix such as ``oracle_sets``.
+    """
+    ok = chosen >= 0
+    out = np.zeros(len(chosen), dtype=bool)
+    out[ok] = best[np.flatnonzero(ok), chosen[ok]]
+    return out
+
+
+def chosen_coverage(cov: np.ndarray, chosen: np.ndarray) -> np.ndarray:
+    """Per query: the coverage of the chosen robot (0 where none was chosen)."""
+    out = np.zeros(len(chosen))
+    ok = chosen >= 0
+    out[ok] = cov[np.flatnonzero(ok), chosen[ok]]
+    return out
+
+
+@dataclass
+class _Runs:
+    """Per-method lists of per-run values, and per-query answers across seeds."""
+
+    values: dict = field(default_factory=lambda: {m: {} for m in METHODS})
+    answers: dict = field(default_factory=lambda: {m: {} for m in METHODS})
+
+    def add(self, method: str, metric: str, value) -> None:
+        self.values[method].setdefault(metric, []).append(value)
+
+    def answer(self, method: str, key: str, chosen: np.ndarray) -> None:
+        self.answers[method].setdefault(key, []).append(np.asarray(chosen))
+
+
+def _single_query_metrics(runs: _Runs, method: str, chosen: dict, covs: dict, best: dict,
+                          able: dict) -> None:
+    """Agreement, coverage, flagged / served for one method on one run."""
+    for kind in KINDS:
+        runs.add(method, kind, None if chosen[kind] is None
+                 else float(in_best(best[kind], chosen[kind]).mean()))
+    answered = [k for k in KINDS if chosen[k] is not None]
+    c = np.concatenate([chosen_coverage(covs[k], chosen[k]) for k in answered])
+    served = np.concatenate([in_best(able[k], chosen[k]) for k in answered])
+    possible = np.concatenate([able[k].any(axis=1) for k in answered])
+    runs.add(method, "coverage", float(c.mean()))
+    # A chosen robot that lacks a requirement is reported (feasible: false).
+    runs.add(method, "infeasible_flagged",
+             float((~served[~possible]).mean()) if (~possible).any() else None)
+    runs.add(method, "feasible_served", float(served[possible].mean()) if possible.any() else None)
+
+
+def _batch_metrics(runs: _Runs, method: str, assignment, cov: np.ndarray, optimum: float):
+    if assignment is None:
+        runs.add(method, "batch_coverage", None)
+        runs.add(method, "batch_gap", None)
+        return
+    total = float(chosen_coverage(cov, assignment).sum())
+    runs.add(method, "batch_coverage", total)
+    runs.add(method, "batch_gap", batch_gap(total, optimum))
+
+
+def batch_gap(total: float, optimum: float) -> float:
+    """Shortfall of a batch's total coverage from the optimum, as a share of it."""
+    return (optimum - total) / optimum if optimum > 0 else 0.0
+
+
+def _median_time(fn: Callable[[], object], repeat: int = 3) -> float:
+    times = []
+    for _ in range(repeat):
+        start = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - start)
+    return float(np.median(times))
+
+
+def _evaluate_scenario(scn, Q: np.ndarray, seeds: int, runs: _Runs, index: int) -> None:
+    R, C = requirement_matrix(scn), capability_matrix(scn)
+    covs = {"learned": baselines.coverage(R, C), "novel": baselines.coverage(Q, C)}
+    covs["symbol_only"] = covs["learned"]
+    best = {k: baselines.oracle_sets(c) for k, c in covs.items()}
+    able = {"learned": baselines.can_do(R, C), "novel": baselines.can_do(Q, C)}
+    able["symbol_only"] = able["learned"]
+    optimum = float(chosen_coverage(covs["learned"], baselines.hungarian(covs["learned"])).sum())
+    ids = scn.task_ids
+
+    # Deterministic methods: one run per scenario, repeated for each seed so every
+    # method is averaged over the same runs.
+    cos_l, cos_n = baselines.cosine(R, C), baselines.cosine(Q, C)
+    fixed = {
+        "direct": ({"learned": np.argmax(cos_l, axis=1), "symbol_only": None,
+                    "novel": np.argmax(cos_n, axis=1)},
+                   baselines.sequential(np.argsort(-cos_l, axis=1, kind="stable"))),
+        "oracle": ({k: np.argmax(covs[k], axis=1) for k in KINDS}, None),
+    }
+    for method in ("greedy", "hungarian"):  # single queries: the best free robot = oracle
+        single = {k: np.argmax(covs[k], axis=1) for k in KINDS}
+        single["symbol_only"] = None
+        fixed[method] = (single, getattr(baselines, method)(covs["learned"]))
+    times = {
+        "direct": _median_time(lambda: baselines.cosine(Q, C).argmax(axis=1)),
+        "oracle": _median_time(lambda: baselines.coverage(Q, C).argmax(axis=1)),
+        "greedy": _median_time(lambda: baselines.greedy(baselines.coverage(R, C))),
+        "hungarian": _median_time(lambda: baselines.hungarian(baselines.coverage(R, C))),
+    }
+    per_query = {"direct": len(Q), "oracle": len(Q), "greedy": len(R), "hungarian": len(R)}
+
+    for seed in range(seeds):
+        start = time.perf_counter()
+        model = SOCM(random_state=seed).fit(scn)
+        train_seconds = time.perf_counter() - start
+        chosen = {"learned": model.allocate_many(task=ids).robot,
+                  "symbol_only": model.allocate_many(symbol=ids).robot,
+                  "novel": model.allocate_many(requires=Q).robot}
+        alloc_seconds = _median_time(lambda m=model: m.allocate_many(requires=Q)) / len(Q)
+        bmu = model.allocate_many(task=ids).bmu
+        batch = baselines.sequential(model.robot_ranking(bmu))
+        _single_query_metrics(runs, "socm", chosen, covs, best, able)
+        _batch_metrics(runs, "socm", batch, covs["learned"], optimum)
+        runs.add("socm", "train_seconds", train_seconds)
+        runs.add("socm", "allocate_seconds", alloc_seconds)
+        for kind in KINDS:
+            runs.answer("socm", f"{index}:{kind}", chosen[kind])
+        for method, (single, assignment) in fixed.items():
+            _single_query_metrics(runs, method, single, covs, best, able)
+            _batch_metrics(runs, method, assignment, covs["learned"], optimum)
+            runs.add(method, "train_seconds", 0.0)
+            runs.add(method, "allocate_seconds", times.get(method, 0.0) / per_query[method])
+            for kind in KINDS:
+                if single[kind] is not None:
+                    runs.answer(method, f"{index}:{kind}", single[kind])
+
+
+def stability(answers: list[np.ndarray]) -> float:
+    """Mean over queries of the share of seeds that give the most common answer.
+
+    ``answers`` holds one array of chosen robots per seed.
+    """
+    A = np.stack(answers)  # seeds x queries
+    shares = [np.bincount(col - col.min()).max() / len(col) for col in A.T]
+    return float(np.mean(shares))
+
+
+def plan_cases(plan: BenchPlan):
+    """The plan's scenarios, each with its novel requirement-only queries."""
+    for spec in plan.scenarios:
+        scn = generate_scenario(**spec)
+        yield scn, random_requirements(plan.novel, len(scn.features), spec["density"],
+                                       seed=10_000 + spec["seed"])
+
+
+def evaluate(cases, seeds: int, progress: Callable[[int, int], None] | None = None) -> dict:
+    """Every method on every (scenario, novel queries) case with ``seeds`` SOCM seeds.
+
+    Returns ``{method: {metric: {"mean", "min", "median", "max"}}}``.
+    """
+    cases = list(cases)
+    runs = _Runs()
+    SOCM(random_state=0).fit("paper")  # compiled code loaded before anything is timed
+    for i, (scn, Q) in enumerate(cases):
+        _evaluate_scenario(scn, np.asarray(Q, dtype=np.float64), seeds, runs, i)
+        if progress is not None:
+            progress(i + 1, len(cases))
+    methods = {}
+    for method in METHODS:
+        per = {metric: _summary(v) for metric, v in runs.values[method].items()}
+        stab = [stability(a) for a in runs.answers[method].values()]
+        per["stability"] = _summary(stab)
+        methods[method] = per
+    return methods
+
+
+# -- scaling ---------------------------------------------------------------------------
+def _clustered(n: int, d: int, seed: int) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    centres = rng.random((20, d))
+    return centres[rng.integers(0, 20, n)] + 0.05 * rng.standard_normal((n, d))
+
+
+def _minisom_online(X, rows, cols, iterations, seed):
+    import math
+
+    from minisom import MiniSom
+
+    from .som import tau1
+
+    t1 = tau1(iterations, 5.0)
+    som = MiniSom(rows, cols, X.shape[1], sigma=5.0, learning_rate=0.1, random_seed=seed,
+                  decay_function=lambda lr, t, n: lr * math.exp(-t / n))
+    som._sigma_decay_function = lambda s, t, n: s * math.exp(-t / t1)
+    som.train(X, iterations, random_order=True)
+    return som
+
+
+def scaling(plan: BenchPlan, progress: Callable[[int, int], None] | None = None) -> dict:
+    """Training and allocation time against tasks, features and lattice size.
+
+    The lattice part trains ``plan.scaling_iterations`` online updates on
+    clustered data and finds the BMUs of all inputs, for the SOCM's map and
+    (when installed) MiniSom on the same data and lattice.
+    """
+    from .som import SelfOrganizingMap
+
+    try:
+        import minisom  # noqa: F401
+
+        have_minisom = True
+    except ImportError:
+        have_minisom = False
+    out = {"tasks": [], "features": [], "lattice": [], "minisom": have_minisom}
+    steps = len(plan.tasks_axis) + len(plan.features_axis) + len(plan.lattices) * len(plan.inputs)
+    done = 0
+
+    def tick():
+        nonlocal done
+        done += 1
+        if progress is not None:
+            progress(done, steps)
+
+    for axis, values in (("tasks", plan.tasks_axis), ("features", plan.features_axis)):
+        for v in values:
+            tasks, features = (v, 32) if axis == "tasks" else (100, v)
+            scn = generate_scenario(tasks, features, 10, seed=v)
+            Q = random_requirements(10_000, features, seed=v)
+            model = SOCM(random_state=0).fit(scn)
+            train = _median_time(lambda s=scn: SOCM(random_state=0).fit(s))
+            alloc = _median_time(lambda m=model, q=Q: m.allocate_many(requires=q)) / len(Q)
+            out[axis].append({axis: v, "lattice": list(model.lattice_shape),
+                              "train_seconds": train, "allocate_seconds": alloc})
+            tick()
+    for n, d in plan.inputs:
+        X = _clustered(n, d, seed=n + d)
+        for side in plan.lattices:
+            som = SelfOrganizingMap(side, side, iterations=plan.scaling_iterations,
+                                    qe_interval=0, random_state=0)
+            som.fit(X[:100])  # compiled code warm for this shape of call
+            start = time.perf_counter()
+            som.fit(X)
+            train = time.perf_counter() - start
+            bmus = _median_time(lambda s=som, x=X: s.predict(x), repeat=3)
+            row = {"inputs": n, "dim": d, "lattice": side, "train_seconds": train,
+                   "bmu_seconds": bmus, "qe": float(som.quantization_error(X))}
+            if have_minisom and n <= plan.minisom_max_inputs:
+                start = time.perf_counter()
+                ms = _minisom_online(X, side, side, plan.scaling_iterations, 0)
+                row["minisom_train_seconds"] = time.perf_counter() - start
+                # MiniSom's own vectorised path to all BMUs (as in its quantization()).
+                row["minisom_bmu_seconds"] = _median_time(
+                    lambda m=ms, x=X: np.argmin(m._distance_from_weights(x), axis=1), 1)
+                row["minisom_qe"] = float(ms.quantization_error(X))
+                row["train_ratio"] = row["minisom_train_seconds"] / train
+                row["bmu_ratio"] = row["minisom_bmu_seconds"] / bmus
+            out["lattice"].append(row)
+            tick()
+    return out
+
+
+# -- the whole run ---------------------------------------------------------------------
+def run_bench(plan: BenchPlan, quick: bool,
+              progress: Callable[[str, int, int], None] | None = None) -> dict:
+    """Evaluation and scaling, as the JSON object ``socm bench --json`` prints."""
+    start = time.perf_counter()
+
+    def stage(name):
+        return None if progress is None else (lambda done, total: progress(name, done, total))
+
+    methods = evaluate(plan_cases(plan), plan.seeds, stage("evaluating methods"))
+    scale = scaling(plan, stage("timing"))
+    return {
+        "methods": {m: {k: v["mean"] for k, v in per.items()} for m, per in methods.items()},
+        "spread": methods,
+        "scenarios": {"count": len(plan.scenarios), "seeds": plan.seeds,
+                      "novel_per_scenario": plan.novel, "specs": list(plan.scenarios),
+                      "size": plan.describe(), "quick": quick},
+        "scaling": scale,
+        "seconds": time.perf_counter() - start,
+    }
+
+
+_COLUMNS = (("learned", "learned", 1, "{:.3f}"), ("symbol_only", "symbol only", 1, "{:.3f}"),
+            ("novel", "novel", 1, "{:.3f}"), ("stability", "stability", 1, "{:.3f}"),
+            ("coverage", "coverage", 1, "{:.3f}"),
+            ("feasible_served", "feasible served", 1, "{:.3f}"),
+            ("infeasible_flagged", "infeasible flagged", 1, "{:.3f}"),
+            ("batch_gap", "batch gap", 1, "{:.3f}"),
+            ("train_seconds", "train (ms)", 1e3, "{:.2f}"),
+            ("allocate_seconds", "allocate (us/query)", 1e6, "{:.3f}"))
+
+
+def _cell(summary: dict, scale: float, fmt: str) -> str:
+    if summary is None or summary["mean"] is None:
+        return "n/a"
+    mean = fmt.format(summary["mean"] * scale)
+    if summary["min"] == summary["max"]:
+        return mean
+    return f"{mean} ({fmt.format(summary['min'] * scale)}-{fmt.format(summary['max'] * scale)})"
+
+
+def bench_markdown(result: dict) -> str:
+    """The bench report: the method table, then the scaling tables."""
+    sc = result["scenarios"]
+    lines = [
+        "# socm bench" + (" (quick)" if sc["quick"] else ""),
+        "",
+        f"{sc['size']}; {result['seconds']:.1f} s in all.",
+        "",
+        "Agreement with the oracle (the chosen robot has the largest weighted coverage) by "
+        "query kind, and the other metrics: mean over runs (one run = one scenario, one "
+        "seed), with min-max across runs. Batch gap: shortfall of total coverage from the "
+        "Hungarian optimum for the scenario's tasks under the single-task-robot constraint. "
+        "n/a: the method cannot answer (a bare symbol carries no requirements) or has no "
+        "batch rule of its own.",
+        "",
+        "| method | " + " | ".join(c[1] for c in _COLUMNS) + " |",
+        "|---|" + "---|" * len(_COLUMNS),
+    ]
+    for method, per in result["spread"].items():
+        cells = [_cell(per.get(key), scale, fmt) for key, _, scale, fmt in _COLUMNS]
+        lines.append(f"| {method} | " + " | ".join(cells) + " |")
+    scale = result["scaling"]
+    for axis in ("tasks", "features"):
+        lines += ["", f"## Time against {axis}", "",
+                  f"| {axis} | lattice | train (ms) | allocate (us/query) |", "|---|---|---|---|"]
+        for row in scale[axis]:
+            lines.append(f"| {row[axis]} | {row['lattice'][0]}x{row['lattice'][1]} | "
+                         f"{row['train_seconds'] * 1e3:.2f} | "
+                         f"{row['allocate_seconds'] * 1e6:.3f} |")
+    lines += ["", "## Time against lattice size, against MiniSom on the same data", ""]
+    if not scale["minisom"]:
+        lines += ["MiniSom is not installed (`pip install MiniSom`): its columns are empty.", ""]
+    lines += ["| inputs | lattice | train (s) | MiniSom train (s) | ratio | all BMUs (s) | "
+              "MiniSom BMUs (s) | ratio | QE | MiniSom QE |", "|---" * 10 + "|"]
+    for r in scale["lattice"]:
+        def opt(key, fmt="{:.3f}", r=r):
+            return fmt.format(r[key]) if key in r else "-"
+        lines.append(f"| {r['inputs']:,} x {r['dim']} | {r['lattice']}x{r['lattice']} | "
+                     f"{r['train_seconds']:.3f} | {opt('minisom_train_seconds')} | "
+                     f"{opt('train_ratio', '{:.1f}x')} | {r['bmu_seconds']:.3f} | "
+                     f"{opt('minisom_bmu_seconds')} | {opt('bmu_ratio', '{:.1f}x')} | "
+                     f"{r['qe']:.4f} | {opt('minisom_qe', '{:.4f}')} |")
+    return "\n".join(lines) + "\n"
+
+
+def write_bench(result: dict, out_dir) -> list:
+    """Write bench.md, bench.json and the two plots into ``out_dir``; all or nothing."""
+    import json
+
+    from . import plotting
+    from .outputs import staged_directory
+
+    with staged_directory(out_dir) as staging:
+        (staging / "bench.md").write_text(bench_markdown(result), encoding="utf-8")
+        (staging / "bench.json").write_text(json.dumps(result, indent=2) + "\n",
+                                            encoding="utf-8")
+        plotting.save_figure(plotting.agreement_figure(result["spread"]),
+                             staging / "agreement.png")
+        plotting.save_figure(plotting.scaling_figure(result["scaling"]), staging / "scaling.png")
+    return sorted(Path(out_dir).iterdir())

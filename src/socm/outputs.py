@@ -1,0 +1,79 @@
+"""Writing outputs all or nothing: a failed command leaves no partial file behind."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import tempfile
+from contextlib import contextmanager
+from pathlib import Path
+
+from .errors import InputError
+
+__all__ = ["atomic_path", "check_output_dir", "check_output_path", "staged_directory"]
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def check_output_path(path: str | Path) -> Path:
+    """Fail early, before any work, if ``path`` cannot be written as a file."""
+    path = Path(path)
+    if not path.parent.is_dir():
+        raise InputError(f"{path}: directory '{path.parent}' does not exist")
+    if path.is_dir():
+        raise InputError(f"{path}: is a directory")
+    return path
+
+
+@contextmanager
+def atomic_path(path: str | Path):
+    """Yield a temporary path beside ``path``; move it into place only on success.
+
+    A failure leaves nothing behind: no partial output file.
+    """
+    path = check_output_path(path)
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=path.suffix,
+                                   dir=path.parent)
+    except OSError as exc:
+        raise InputError(f"{path}: cannot write here ({exc.strerror})") from None
+    os.close(fd)
+    try:
+        yield Path(tmp)
+        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes it private; give it the usual mode
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+def check_output_dir(out_dir: str | Path) -> Path:
+    """Fail early, before any work, if ``out_dir`` cannot become the output directory."""
+    out_dir = Path(out_dir)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise InputError(f"{out_dir}: exists and is not a directory")
+    parent = out_dir.absolute().parent
+    if not parent.is_dir():
+        raise InputError(f"{out_dir}: parent directory '{parent}' does not exist")
+    return out_dir
+
+
+@contextmanager
+def staged_directory(out_dir: str | Path):
+    """Yield an empty staging directory; on success move its files into ``out_dir``."""
+    out_dir = check_output_dir(out_dir)
+    try:
+        staging = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", dir=out_dir.absolute().parent))
+    except OSError as exc:
+        raise InputError(f"{out_dir}: cannot write here ({exc.strerror})") from None
+    try:
+        yield staging
+        out_dir.mkdir(exist_ok=True)
+        for f in sorted(staging.iterdir()):
+            os.replace(f, out_dir / f.name)
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)

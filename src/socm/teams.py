@@ -1,0 +1,115 @@
+"""Coalitions for tasks no single robot can do: k-winners-take-all over a ranking.
+
+The paper's future work (section V) suggests a kWTA rule so that several
+robots can share a task. :func:`smallest_team` takes the robots in ranking
+order and returns the smallest set (up to ``max_size``) whose combined
+capabilities cover the task's requirements, preferring the best-ranked robots:
+among teams of the same size, the first in rank order wins.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from itertools import combinations
+from math import comb
+
+import numpy as np
+
+__all__ = ["Team", "smallest_team"]
+
+#: Teams of one size tried exhaustively before falling back to greedy set cover.
+MAX_COMBINATIONS = 100_000
+
+
+@dataclass(frozen=True)
+class Team:
+    """Robots (indices, best-ranked first) and the required features none of them has."""
+
+    members: tuple[int, ...]
+    uncovered: tuple[int, ...]
+    impossible: tuple[int, ...]
+
+    @property
+    def complete(self) -> bool:
+        return not self.uncovered
+
+
+def smallest_team(required: np.ndarray, capable: np.ndarray, ranking, max_size: int = 3
+                  ) -> Team:
+    """The smallest team, in rank order, whose members together have every requirement.
+
+    Parameters
+    ----------
+    required : bool array (features,)
+        The task's requirements.
+    capable : bool array (robots, features)
+        Which robot has which feature.
+    ranking : sequence of int
+        Robot indices, most preferred first.
+    max_size : int
+        Largest team considered (k of kWTA).
+
+    Returns
+    -------
+    Team
+        ``impossible``: required features no robot at all has (never coverable);
+        ``uncovered``: required features the returned team lacks (at least the
+        impossible ones). When no team of ``max_size`` covers everything
+        coverable, the team that covers the most, found greedily, is returned.
+    """
+    if max_size < 1:
+        raise ValueError(f"max_size must be >= 1, got {max_size}")
+    required = np.asarray(required, dtype=bool)
+    capable = np.asarray(capable, dtype=bool)
+    need = np.flatnonzero(required)
+    impossible = tuple(int(f) for f in need[~capable[:, need].any(axis=0)])
+    target = _mask(set(need.tolist()) - set(impossible))
+    masks = {int(r): _mask(np.flatnonzero(capable[r] & required))
+             for r in ranking}
+    useful = [r for r in (int(r) for r in ranking) if masks[r]]
+    if target == 0:  # no robot has any of the requirements: nobody can help
+        return Team((), tuple(int(f) for f in need), impossible)
+    for size in range(1, min(max_size, len(useful)) + 1):
+        if comb(len(useful), size) > MAX_COMBINATIONS:
+            break
+        for team in combinations(useful, size):  # lexicographic in rank order
+            if _union(masks, team) & target == target:
+                return _team(team, masks, need, impossible)
+    return _team(_greedy(useful, masks, target, max_size), masks, need, impossible)
+
+
+def _mask(bits) -> int:
+    out = 0
+    for b in bits:
+        out |= 1 << int(b)
+    return out
+
+
+def _union(masks: dict, team) -> int:
+    out = 0
+    for r in team:
+        out |= masks[r]
+    return out
+
+
+def _greedy(useful: list[int], masks: dict, target: int, max_size: int) -> tuple[int, ...]:
+    """Set cover by largest new coverage, ties to the better rank."""
+    team: list[int] = []
+    covered = 0
+    for _ in range(max_size):
+        gains = [(bin(masks[r] & target & ~covered).count("1"), -i, r)
+                 for i, r in enumerate(useful) if r not in team]
+        if not gains or max(gains)[0] == 0:
+            break
+        best = max(gains)[2]
+        team.append(best)
+        covered |= masks[best]
+        if covered & target == target:
+            break
+    return tuple(team)
+
+
+def _team(team, masks: dict, need: np.ndarray, impossible) -> Team:
+    have = _union(masks, team)
+    uncovered = tuple(int(f) for f in need if not (have >> int(f)) & 1)
+    return Team(tuple(team), uncovered, impossible)
