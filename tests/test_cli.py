@@ -29,7 +29,8 @@ PNG = b"\x89PNG\r\n\x1a\n"
 TASK_IDS = ["Door", "PU", "PD", "Fire-D", "Stairs", "R-S", "PTR", "PTW", "Float", "Fire-ex"]
 ROBOTS = ["Robot #1", "Robot #2", "Robot #3"]
 ALLOCATION_KEYS = ["robot", "bmu", "nearest_task", "distance", "covered", "missing",
-                   "feasible", "ranking"]
+                   "feasible", "ranking", "method", "policy", "given", "recalled", "coverage",
+                   "team", "uncovered", "nobody_has"]
 
 
 # -- helpers --------------------------------------------------------------------------

@@ -1,4 +1,21 @@
-"""Allocation results: which robot, where on the map, and what it covers."""
+"""Allocation: ranking robots for a query, policies for shortfalls, and the results.
+
+Two methods rank the robots for a query whose BMU is known:
+
+- ``"domain"``, the paper's: robots by the distance of their vectors to the
+  weights that decide the BMU's domain; the first owns the domain.
+- ``"associative"`` (default): the map as an associative memory. The query's
+  stated requirements count first (weighted coverage), requirements recalled
+  from the BMU's neighbourhood decide between robots that cover the stated
+  ones equally, and the map distance decides what is still tied. A
+  symbol-only query states nothing; its recalled requirements are those
+  learned for the task.
+
+Three policies say what happens when the best robot cannot do everything:
+``"allocate"`` (send it anyway, flagged; the paper's behaviour),
+``"refuse"`` (send nobody) and ``"coalition"`` (the smallest team, kWTA; see
+:mod:`socm.teams`).
+"""
 
 from __future__ import annotations
 
@@ -6,7 +23,23 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["Allocation", "BatchAllocation", "split_coverage"]
+__all__ = [
+    "METHODS",
+    "POLICIES",
+    "Allocation",
+    "BatchAllocation",
+    "coverage_of",
+    "rank_associative",
+    "recalled_requirements",
+    "split_coverage",
+    "top_associative",
+]
+
+METHODS = ("associative", "domain")
+POLICIES = ("allocate", "refuse", "coalition")
+#: Neighbourhood share above which a requirement the query left out is recalled.
+RECALL_THRESHOLD = 0.5
+_DECIMALS = 12  # coverage keys are compared after rounding: float noise is not a preference
 
 
 def split_coverage(requirements: dict[str, float], capabilities: dict[str, float]
@@ -17,6 +50,50 @@ def split_coverage(requirements: dict[str, float], capabilities: dict[str, float
     return covered, missing
 
 
+def coverage_of(R: np.ndarray, C: np.ndarray) -> np.ndarray:
+    """Weighted coverage (rows of ``R`` x robots): ``sum_f r_f c_f / sum_f r_f``; 0 for an
+    empty row."""
+    total = R.sum(axis=1, keepdims=True)
+    return np.divide(R @ C.T, total, out=np.zeros((len(R), len(C))), where=total > 0)
+
+
+def recalled_requirements(stated: np.ndarray, recall: np.ndarray) -> np.ndarray:
+    """Requirements recalled for each query: features it leaves out that most of its
+    BMU's neighbourhood requires (``recall`` rows: the neighbourhood's shares)."""
+    return np.where((stated <= 0) & (recall >= RECALL_THRESHOLD), np.minimum(recall, 1.0), 0.0)
+
+
+def _keys(stated_cov, recalled_cov, distance):
+    return (np.round(stated_cov, _DECIMALS), np.round(recalled_cov, _DECIMALS), distance)
+
+
+def rank_associative(stated_cov: np.ndarray, recalled_cov: np.ndarray,
+                     distance: np.ndarray) -> np.ndarray:
+    """Robot order per query: stated coverage, then recalled coverage (both
+    descending), then map distance (ascending); full ties keep robot order."""
+    k1, k2, k3 = _keys(stated_cov, recalled_cov, distance)
+    return np.lexsort((k3, -k2, -k1), axis=-1)
+
+
+def top_associative(stated_cov: np.ndarray, recalled_cov_fn, distance: np.ndarray
+                    ) -> np.ndarray:
+    """The first robot of :func:`rank_associative`, computed only as far as needed.
+
+    ``recalled_cov_fn(rows)`` returns the recalled coverage of those query rows;
+    it is called only for queries whose stated coverage ties.
+    """
+    k1 = np.round(stated_cov, _DECIMALS)
+    best = k1 == k1.max(axis=1, keepdims=True)
+    choice = np.argmax(best, axis=1)
+    tied = np.flatnonzero(best.sum(axis=1) > 1)
+    if tied.size:
+        k2 = np.where(best[tied], np.round(recalled_cov_fn(tied), _DECIMALS), -np.inf)
+        best2 = k2 == k2.max(axis=1, keepdims=True)
+        k3 = np.where(best2, distance[tied], np.inf)
+        choice[tied] = np.argmin(k3, axis=1)
+    return choice
+
+
 @dataclass(frozen=True)
 class Allocation:
     """One query's allocation.
@@ -25,8 +102,9 @@ class Allocation:
     ----------
     query : dict
         ``{"task": id}``, ``{"symbol": id}`` or ``{"requires": {feature: weight}}``.
-    robot : str
-        Owner of the domain that holds the BMU.
+    robot : str or None
+        The robot sent (the team's lead under ``coalition``); ``None`` when the
+        ``refuse`` policy sends nobody.
     bmu : (int, int)
         Row and column of the query's best-matching unit.
     nearest_task : str
@@ -34,28 +112,48 @@ class Allocation:
     distance : float
         Distance from the (normalised) query to the BMU's weights.
     ranking : list of dict
-        Every robot as ``{"robot", "distance"}``, nearest first: the distances
-        that decide the BMU's domain.
+        Every robot as ``{"robot", "distance", "coverage"}`` in the method's
+        order: map distance and coverage of ``requirements``.
+    method, policy : str
+    given, recalled : dict
+        Requirements the query stated, and those recalled from the map (the
+        associative method; for a symbol-only query, the task's learned ones).
     requirements : dict
-        What the allocation is judged against: the task's requirements (also for
-        a symbol-only query: the requirements learned for that task), or those asked.
+        What the allocation is judged on: ``given``, or ``recalled`` when
+        nothing was given.
     covered, missing : list of str
-        Requirements the chosen robot has and lacks.
+        Requirements the best-ranked robot has and lacks.
+    coverage : float
+        Weighted coverage of ``requirements`` by the best-ranked robot.
     feasible : bool
-        True when nothing is missing. The paper allocates a robot regardless;
-        this makes the shortfall visible.
+        True when the best-ranked robot lacks nothing. The paper allocates a
+        robot regardless; this makes the shortfall visible.
+    team : list of str
+        The robots sent: the one robot, a coalition, or none.
+    uncovered : list of str
+        Requirements no member of the team has.
+    nobody_has : list of str
+        Requirements no robot at all has.
     """
 
     query: dict
-    robot: str
+    robot: str | None
     bmu: tuple[int, int]
     nearest_task: str
     distance: float
     ranking: list[dict] = field(repr=False)
+    method: str
+    policy: str
+    given: dict[str, float] = field(repr=False)
+    recalled: dict[str, float] = field(repr=False)
     requirements: dict[str, float] = field(repr=False)
     covered: list[str]
     missing: list[str]
+    coverage: float
     feasible: bool
+    team: list[str]
+    uncovered: list[str]
+    nobody_has: list[str]
 
     def to_dict(self) -> dict:
         """The JSON form printed by ``socm allocate --json``."""
@@ -68,6 +166,14 @@ class Allocation:
             "missing": self.missing,
             "feasible": self.feasible,
             "ranking": self.ranking,
+            "method": self.method,
+            "policy": self.policy,
+            "given": self.given,
+            "recalled": self.recalled,
+            "coverage": self.coverage,
+            "team": self.team,
+            "uncovered": self.uncovered,
+            "nobody_has": self.nobody_has,
         }
 
 

@@ -12,7 +12,8 @@ from typing import Literal
 
 import numpy as np
 
-__all__ = ["DomainMode", "contextual_labels", "pairwise_distances", "robot_domains"]
+__all__ = ["DomainMode", "contextual_labels", "neighbourhood_recall", "pairwise_distances",
+           "robot_domains"]
 
 DomainMode = Literal["unit", "task"]
 DOMAIN_MODES: tuple[str, ...] = ("unit", "task")
@@ -49,3 +50,23 @@ def robot_domains(codebook: np.ndarray, robot_inputs: np.ndarray, labels: np.nda
     reference = np.arange(len(codebook)) if mode == "unit" else task_bmus[labels]
     distances = pairwise_distances(codebook[reference], robot_inputs)
     return np.argmin(distances, axis=1), distances
+
+
+def neighbourhood_recall(weights: np.ndarray, n_tasks: int, radius: float = 1.0) -> np.ndarray:
+    """What each unit's neighbourhood remembers of the tasks' requirements.
+
+    The weights are averaged over a Gaussian neighbourhood of ``radius``
+    (lattice units, as in eq. 4); the attribute part, divided by the symbol
+    part's total, is the neighbourhood's share of each feature: a trained input
+    is ``[e_t; a_t] / n_t``, so for a unit amid tasks ``t`` with masses ``p_t``
+    this is ``sum_t p_t a_t / sum_t p_t``, the mixture of their requirement
+    weights. Returns shape (units, features), values clipped to [0, 1].
+    """
+    rows, cols, _ = weights.shape
+    gauss = [np.exp(-np.subtract.outer(np.arange(n), np.arange(n)) ** 2 / (2 * radius**2))
+             for n in (rows, cols)]
+    smooth = np.einsum("ar,bc,rcd->abd", gauss[0], gauss[1], weights).reshape(rows * cols, -1)
+    symbol = smooth[:, :n_tasks].sum(axis=1, keepdims=True)
+    share = np.divide(smooth[:, n_tasks:], symbol, out=np.zeros_like(smooth[:, n_tasks:]),
+                      where=symbol > 0)
+    return np.clip(share, 0.0, 1.0)

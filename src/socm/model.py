@@ -9,11 +9,23 @@ from pathlib import Path
 import numpy as np
 
 from . import _kernels
-from .allocation import Allocation, BatchAllocation, split_coverage
-from .contextual import DomainMode, contextual_labels, robot_domains
+from .allocation import (
+    METHODS,
+    POLICIES,
+    Allocation,
+    BatchAllocation,
+    coverage_of,
+    rank_associative,
+    recalled_requirements,
+    split_coverage,
+    top_associative,
+)
+from .contextual import DomainMode, contextual_labels, neighbourhood_recall, robot_domains
 from .encoding import (
     attribute_code,
+    capability_matrix,
     normalize_rows,
+    requirement_matrix,
     requirement_weights,
     robot_inputs,
     symbol_code,
@@ -23,6 +35,7 @@ from .encoding import (
 from .errors import InputError
 from .scenario import Scenario, load_scenario
 from .som import NotFittedError, SelfOrganizingMap, lattice_shape
+from .teams import smallest_team
 
 __all__ = ["SOCM"]
 
@@ -109,6 +122,9 @@ class SOCM:
         self.labels_ = contextual_labels(W, X)
         self.domains_, self._robot_distances = robot_domains(
             W, robot_inputs(self.scenario_), self.labels_, self.task_bmus_, self.domains)
+        self._requirements = requirement_matrix(self.scenario_)
+        self._capabilities = capability_matrix(self.scenario_)
+        self._recall = neighbourhood_recall(self.map_.weights_, len(self.scenario_.tasks))
         return self
 
     def with_domains(self, mode: DomainMode) -> SOCM:
@@ -136,7 +152,7 @@ class SOCM:
                      requires: Iterable[str] | Mapping[str, float] | None = None
                      ) -> tuple[dict, np.ndarray, dict[str, float]]:
         """The query, its input vector (eq. 2, not yet normalised) and the
-        requirements it is judged on.
+        requirements it states (none for a symbol).
 
         Exactly one of ``task`` (a learned task: symbol and attributes),
         ``symbol`` (symbol code only) or ``requires`` (attribute code only).
@@ -152,41 +168,114 @@ class SOCM:
             i = task_index(scn, task)
             return {"task": task}, self._task_inputs[i], dict(scn.tasks[i].requires)
         if symbol is not None:
-            i = task_index(scn, symbol)
-            return {"symbol": symbol}, symbol_code(scn, symbol), dict(scn.tasks[i].requires)
+            return {"symbol": symbol}, symbol_code(scn, symbol), {}
         weights = requirement_weights(scn, requires)
         x = np.concatenate([np.zeros(len(scn.tasks)), attribute_code(scn, weights)])
         return {"requires": weights}, x, weights
 
+    def _rank(self, method: str, bmu: np.ndarray, stated: np.ndarray,
+              recalled: np.ndarray) -> np.ndarray:
+        """Robot order (queries x robots) for one method."""
+        distance = self._robot_distances[bmu]
+        if method == "domain":
+            return np.argsort(distance, axis=1, kind="stable")
+        C = self._capabilities
+        return rank_associative(coverage_of(stated, C), coverage_of(recalled, C), distance)
+
+    def _recalled(self, kind: str, bmu: np.ndarray, stated: np.ndarray,
+                  symbols: np.ndarray | None = None) -> np.ndarray:
+        """Recalled requirement rows: for symbols the learned tasks', else the map's."""
+        if kind == "symbol":
+            return self._requirements[symbols]
+        return recalled_requirements(stated, self._recall[bmu])
+
     def allocate(self, task: str | None = None, symbol: str | None = None,
-                 requires: Iterable[str] | Mapping[str, float] | None = None) -> Allocation:
-        """Allocate one query to the robot whose domain holds its BMU (section III)."""
-        query, x, requirements = self.query_vector(task, symbol, requires)
-        bmu = int(self._best_units(x[None, :])[0])  # normalises x as allocate_many does
-        x = normalize_rows(x)
+                 requires: Iterable[str] | Mapping[str, float] | None = None,
+                 method: str = "associative", policy: str = "allocate",
+                 max_team: int = 3) -> Allocation:
+        """Allocate one query (section III, extended).
+
+        Parameters
+        ----------
+        task, symbol, requires
+            The query: exactly one of a learned task id, a task id as a bare
+            symbol, or requirements (feature names, or feature -> weight).
+        method : {"associative", "domain"}
+            ``"domain"``: the paper's rule, the owner of the BMU's domain.
+            ``"associative"``: stated requirements first, then those recalled
+            from the map (see :mod:`socm.allocation`).
+        policy : {"allocate", "refuse", "coalition"}
+            What to do when the best robot lacks requirements: send it anyway
+            (flagged), send nobody, or send the smallest team (up to
+            ``max_team`` robots) that covers them.
+        """
+        _check_choice("method", method, METHODS)
+        _check_choice("policy", policy, POLICIES)
+        if not isinstance(max_team, int) or max_team < 1:
+            raise InputError(f"max_team must be an integer >= 1, got {max_team!r}")
+        query, x, given = self.query_vector(task, symbol, requires)
         scn = self.scenario_
+        bmu = int(self._best_units(x[None, :])[0])  # normalises x as allocate_many does
+        stated = attribute_code(scn, given)[None, :]
+        kind = next(iter(query))
+        symbols = np.array([task_index(scn, symbol)]) if symbol is not None else None
+        recalled_row = (self._recalled(kind, np.array([bmu]), stated, symbols)
+                        if method == "associative" or kind == "symbol" else np.zeros_like(stated))
+        order = self._rank(method, np.array([bmu]), stated, recalled_row)[0]
+        names = scn.feature_names
+        recalled = {names[f]: float(recalled_row[0, f]) for f in np.flatnonzero(recalled_row[0])}
+        requirements = given or recalled
+        req = attribute_code(scn, requirements)[None, :]
+        cov = coverage_of(req, self._capabilities)[0]
+        best = scn.robots[int(order[0])]
+        covered, missing = split_coverage(requirements, best.capabilities)
+        team, uncovered, nobody = self._apply_policy(policy, order, requirements, missing,
+                                                     max_team)
         distances = self._robot_distances[bmu]
-        order = np.argsort(distances, kind="stable")
-        robot = scn.robots[int(self.domains_[bmu])]
-        covered, missing = split_coverage(requirements, robot.capabilities)
-        rows_cols = divmod(bmu, self.lattice_shape[1])
         return Allocation(
             query=query,
-            robot=robot.name,
-            bmu=(int(rows_cols[0]), int(rows_cols[1])),
+            robot=team[0] if team else None,
+            bmu=divmod(bmu, self.lattice_shape[1]),
             nearest_task=scn.tasks[int(self.labels_[bmu])].id,
-            distance=float(np.linalg.norm(x - self.map_.codebook_[bmu])),
-            ranking=[{"robot": scn.robots[int(r)].name, "distance": float(distances[r])}
-                     for r in order],
+            distance=float(np.linalg.norm(normalize_rows(x) - self.map_.codebook_[bmu])),
+            ranking=[{"robot": scn.robots[int(r)].name, "distance": float(distances[r]),
+                      "coverage": float(cov[r])} for r in order],
+            method=method,
+            policy=policy,
+            given=given,
+            recalled=recalled,
             requirements=requirements,
             covered=covered,
             missing=missing,
+            coverage=float(cov[order[0]]),
             feasible=not missing,
+            team=team,
+            uncovered=uncovered,
+            nobody_has=nobody,
         )
 
+    def _apply_policy(self, policy: str, order: np.ndarray, requirements: dict[str, float],
+                      missing: list[str], max_team: int
+                      ) -> tuple[list[str], list[str], list[str]]:
+        """The team sent, the requirements it lacks, and those no robot has."""
+        scn = self.scenario_
+        names = scn.feature_names
+        required = attribute_code(scn, requirements) > 0
+        capable = self._capabilities > 0
+        nobody = [names[f] for f in np.flatnonzero(required & ~capable.any(axis=0))]
+        best = scn.robots[int(order[0])].name
+        if not missing or policy == "allocate":
+            return [best], missing, nobody
+        if policy == "refuse":
+            return [], list(requirements), nobody
+        team = smallest_team(required, capable, order, max_team)
+        return ([scn.robots[r].name for r in team.members], [names[f] for f in team.uncovered],
+                nobody)
+
     def allocate_many(self, requires=None, task: Sequence[str] | None = None,
-                      symbol: Sequence[str] | None = None) -> BatchAllocation:
-        """Allocate many queries of one kind at once.
+                      symbol: Sequence[str] | None = None,
+                      method: str = "associative") -> BatchAllocation:
+        """Allocate many queries of one kind at once (the ``allocate`` policy).
 
         Parameters
         ----------
@@ -194,30 +283,48 @@ class SOCM:
             Requirement-only queries, one row per query (weights in [0, 1]).
         task, symbol : list of task ids
             Learned-task or symbol-only queries.
+        method : {"associative", "domain"}
+            As for :meth:`allocate`; both give the same robots as looping it.
         """
         self._check_fitted()
+        _check_choice("method", method, METHODS)
         scn = self.scenario_
         given = [k for k, v in (("requires", requires), ("task", task), ("symbol", symbol))
                  if v is not None]
         if len(given) != 1:
             raise InputError("give exactly one of requires, task or symbol")
+        idx = None
         if requires is None:
             idx = np.array([task_index(scn, t) for t in (task if task is not None else symbol)],
                            dtype=np.int64)
             inputs = self._task_inputs if task is not None else np.eye(len(scn.tasks),
                                                                        self._wT.shape[0])
             bmu = self._best_units(inputs[idx])
+            stated = (self._requirements[idx] if task is not None
+                      else np.zeros((len(idx), len(scn.features))))
         else:
-            bmu = self._best_units(self._requirement_rows(requires), attributes_only=True)
+            stated = self._requirement_rows(requires)
+            bmu = self._best_units(stated, attributes_only=True)
             if bmu.size and bmu.min() < 0:
                 row = int(np.flatnonzero(bmu < 0)[0])
                 raise InputError(f"requires row {row} is all zeros: a query needs at least "
                                  "one feature")
-        return BatchAllocation(robot=self.domains_[bmu], bmu=bmu)
+        if method == "domain":
+            return BatchAllocation(robot=self.domains_[bmu], bmu=bmu)
+        kind = "symbol" if symbol is not None else "other"
+
+        def recalled_cov(rows):
+            rec = self._recalled(kind, bmu[rows], stated[rows],
+                                 None if idx is None else idx[rows])
+            return coverage_of(rec, self._capabilities)
+
+        C = self._capabilities
+        robot = top_associative(coverage_of(stated, C), recalled_cov, self._robot_distances[bmu])
+        return BatchAllocation(robot=robot, bmu=bmu)
 
     def robot_ranking(self, bmu: np.ndarray) -> np.ndarray:
         """Robot indices, nearest first, for each flat BMU (the ``ranking`` of
-        :meth:`allocate`, as an array of shape (n, robots))."""
+        the ``domain`` method, as an array of shape (n, robots))."""
         self._check_fitted()
         return np.argsort(self._robot_distances[np.asarray(bmu)], axis=1, kind="stable")
 
@@ -249,3 +356,8 @@ class SOCM:
         from .modelfile import load_model
 
         return load_model(path)
+
+
+def _check_choice(name: str, value, choices: tuple[str, ...]) -> None:
+    if value not in choices:
+        raise InputError(f"{name} must be one of {', '.join(choices)}, got {value!r}")

@@ -115,7 +115,7 @@ def run_reproduction(seed: int = 0, seeds: int = 100, domains: str = "unit",
     train_seconds = time.perf_counter() - start
     tests = []
     for name, query, _caption, paper_robot, paper_task in PAPER_TESTS:
-        a = model.allocate(**query)
+        a = model.allocate(**query, method="domain")
         tests.append({
             "name": name,
             "query": query,
@@ -125,7 +125,8 @@ def run_reproduction(seed: int = 0, seeds: int = 100, domains: str = "unit",
             "distance": a.distance,
             "feasible": a.feasible,
             "missing": a.missing,
-            "allocation_seconds": _median_seconds(lambda q=query: model.allocate(**q), 200),
+            "allocation_seconds": _median_seconds(
+                lambda q=query: model.allocate(**q, method="domain"), 200),
             "paper_robot": paper_robot,
             "paper_nearest_task": paper_task,
         })
@@ -145,7 +146,7 @@ def _stability(scenario, seed_range: range, progress) -> dict:
         for mode in ("unit", "task"):
             model = fitted.with_domains(mode)
             for name, query, *_ in PAPER_TESTS:
-                a = model.allocate(**query)
+                a = model.allocate(**query, method="domain")
                 counts[mode][name]["robot"][a.robot] += 1
                 counts[mode][name]["nearest_task"][a.nearest_task] += 1
         if progress is not None:
