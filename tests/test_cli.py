@@ -153,7 +153,7 @@ def test_train_writes_the_model_and_a_summary(cwd, capsys):
     assert qe == pytest.approx(model.map_.quantization_error(model._task_inputs), abs=5e-5)
     assert model.get_params() == {"rows": None, "cols": None, "iterations": 2000,
                                   "sigma0": 5.0, "eta0": 0.1, "random_state": 0,
-                                  "domains": "unit", "qe_interval": 50,
+                                  "domains": "unit", "qe_interval": None,
                                   "algorithm": "online"}
 
 
@@ -167,7 +167,7 @@ def test_train_options_reach_the_model(cwd, capsys):
     assert model.lattice_shape == (5, 6)
     assert model.get_params() == {"rows": 5, "cols": 6, "iterations": 300, "sigma0": 2.5,
                                   "eta0": 0.5, "random_state": 3, "domains": "task",
-                                  "qe_interval": 50, "algorithm": "online"}
+                                  "qe_interval": None, "algorithm": "online"}
 
 
 def test_train_is_deterministic_per_seed(cwd, capsys):

@@ -91,7 +91,7 @@ def test_lattice_orientation_row_zero_on_top(model):
 # -- quantization error (Fig. 3) --------------------------------------------------------
 def test_qe_figure_line_data(model):
     qe = model.map_.qe_history_
-    fig = plotting.qe_figure(qe, model.qe_interval, model.iterations)
+    fig = plotting.qe_figure(qe, model.map_.qe_interval, model.iterations)
     (line,) = _ax(fig).lines
     np.testing.assert_array_equal(line.get_xdata(), np.arange(50, 2001, 50))
     np.testing.assert_array_equal(line.get_ydata(), qe)
@@ -208,7 +208,7 @@ def test_query_outside_lattice_is_rejected(model):
 # -- saving -----------------------------------------------------------------------------
 @pytest.mark.parametrize("make", [
     lambda m: plotting.domains_figure(m, query_bmu=(3, 0)),
-    lambda m: plotting.qe_figure(m.map_.qe_history_, m.qe_interval, m.iterations),
+    lambda m: plotting.qe_figure(m.map_.qe_history_, m.map_.qe_interval, m.iterations),
 ])
 def test_save_figure_is_deterministic(model, make, tmp_path):
     fig = make(model)

@@ -39,7 +39,9 @@ from .model import SOCM
 __all__ = ["FULL", "KINDS", "METHODS", "QUICK", "BenchPlan", "batch_gap", "chosen_coverage",
            "evaluate", "in_best", "plan_cases", "run_bench", "scaling", "stability"]
 
-METHODS = ("socm", "direct", "oracle", "greedy", "hungarian")
+METHODS = ("socm", "socm_domain", "direct", "oracle", "greedy", "hungarian")
+#: The SOCM rows: its default (associative) method and the paper's literal one.
+SOCM_METHODS = {"socm": "associative", "socm_domain": "domain"}
 KINDS = ("learned", "symbol_only", "novel")
 #: Methods that need a query's requirements cannot answer a bare symbol.
 _NEEDS_REQUIREMENTS = ("direct", "greedy", "hungarian")
@@ -208,18 +210,18 @@ def _evaluate_scenario(scn, Q: np.ndarray, seeds: int, runs: _Runs, index: int) 
         start = time.perf_counter()
         model = SOCM(random_state=seed).fit(scn)
         train_seconds = time.perf_counter() - start
-        chosen = {"learned": model.allocate_many(task=ids).robot,
-                  "symbol_only": model.allocate_many(symbol=ids).robot,
-                  "novel": model.allocate_many(requires=Q).robot}
-        alloc_seconds = _median_time(lambda m=model: m.allocate_many(requires=Q)) / len(Q)
-        bmu = model.allocate_many(task=ids).bmu
-        batch = baselines.sequential(model.robot_ranking(bmu))
-        _single_query_metrics(runs, "socm", chosen, covs, best, able)
-        _batch_metrics(runs, "socm", batch, covs["learned"], optimum)
-        runs.add("socm", "train_seconds", train_seconds)
-        runs.add("socm", "allocate_seconds", alloc_seconds)
-        for kind in KINDS:
-            runs.answer("socm", f"{index}:{kind}", chosen[kind])
+        for name, method in SOCM_METHODS.items():
+            chosen = {"learned": model.allocate_many(task=ids, method=method).robot,
+                      "symbol_only": model.allocate_many(symbol=ids, method=method).robot,
+                      "novel": model.allocate_many(requires=Q, method=method).robot}
+            alloc = _median_time(lambda m=model, k=method: m.allocate_many(requires=Q, method=k))
+            batch = baselines.sequential(model.rank_many(task=ids, method=method))
+            _single_query_metrics(runs, name, chosen, covs, best, able)
+            _batch_metrics(runs, name, batch, covs["learned"], optimum)
+            runs.add(name, "train_seconds", train_seconds)
+            runs.add(name, "allocate_seconds", alloc / len(Q))
+            for kind in KINDS:
+                runs.answer(name, f"{index}:{kind}", chosen[kind])
         for method, (single, assignment) in fixed.items():
             _single_query_metrics(runs, method, single, covs, best, able)
             _batch_metrics(runs, method, assignment, covs["learned"], optimum)

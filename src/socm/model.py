@@ -56,8 +56,11 @@ class SOCM:
         nested domains): each unit to the robot vector nearest to its own
         weights. ``"task"``: each task's cluster to the robot nearest to the
         weights of the task's BMU.
-    qe_interval : int
-        Iterations between recorded quantization errors (Fig. 3).
+    qe_interval : int or None
+        Iterations between recorded quantization errors (Fig. 3). ``None``:
+        every 50 iterations, or every ``4 x tasks`` when that is more, so that
+        recording (one pass over all inputs) never costs more than a quarter
+        of the training.
     algorithm : {"online", "batch"}
         The map's training rule: the paper's online updates (default), or
         Kohonen's batch map with ``iterations`` epochs (see
@@ -76,7 +79,7 @@ class SOCM:
     """
 
     def __init__(self, rows=None, cols=None, iterations=2000, sigma0=5.0, eta0=0.1,
-                 random_state=None, domains: DomainMode = "unit", qe_interval=50,
+                 random_state=None, domains: DomainMode = "unit", qe_interval=None,
                  algorithm="online"):
         self.rows = rows
         self.cols = cols
@@ -101,6 +104,8 @@ class SOCM:
         if self.rows is None and self.cols is None:
             params["rows"], params["cols"] = lattice_shape(
                 len(scenario.tasks) * len(scenario.features))
+        if self.qe_interval is None:
+            params["qe_interval"] = max(50, 4 * len(scenario.tasks))
         return SelfOrganizingMap(**params)
 
     def fit(self, scenario: Scenario | str | Path,
@@ -286,6 +291,30 @@ class SOCM:
         method : {"associative", "domain"}
             As for :meth:`allocate`; both give the same robots as looping it.
         """
+        kind, idx, stated, bmu = self._batch(requires, task, symbol, method)
+        if method == "domain":
+            return BatchAllocation(robot=self.domains_[bmu], bmu=bmu)
+
+        def recalled_cov(rows):
+            rec = self._recalled(kind, bmu[rows], stated[rows], None if idx is None else idx[rows])
+            return coverage_of(rec, self._capabilities)
+
+        robot = top_associative(coverage_of(stated, self._capabilities), recalled_cov,
+                                self._robot_distances[bmu])
+        return BatchAllocation(robot=robot, bmu=bmu)
+
+    def rank_many(self, requires=None, task: Sequence[str] | None = None,
+                  symbol: Sequence[str] | None = None, method: str = "associative"
+                  ) -> np.ndarray:
+        """Every robot, best first, for each query: shape (n, robots); the
+        ``ranking`` of :meth:`allocate` as indices."""
+        kind, idx, stated, bmu = self._batch(requires, task, symbol, method)
+        recalled = (self._recalled(kind, bmu, stated, idx) if method == "associative"
+                    else np.zeros_like(stated))
+        return self._rank(method, bmu, stated, recalled)
+
+    def _batch(self, requires, task, symbol, method):
+        """Validated batch queries: kind, task indices, stated rows, BMUs."""
         self._check_fitted()
         _check_choice("method", method, METHODS)
         scn = self.scenario_
@@ -293,40 +322,20 @@ class SOCM:
                  if v is not None]
         if len(given) != 1:
             raise InputError("give exactly one of requires, task or symbol")
-        idx = None
-        if requires is None:
-            idx = np.array([task_index(scn, t) for t in (task if task is not None else symbol)],
-                           dtype=np.int64)
-            inputs = self._task_inputs if task is not None else np.eye(len(scn.tasks),
-                                                                       self._wT.shape[0])
-            bmu = self._best_units(inputs[idx])
-            stated = (self._requirements[idx] if task is not None
-                      else np.zeros((len(idx), len(scn.features))))
-        else:
+        if requires is not None:
             stated = self._requirement_rows(requires)
             bmu = self._best_units(stated, attributes_only=True)
             if bmu.size and bmu.min() < 0:
                 row = int(np.flatnonzero(bmu < 0)[0])
                 raise InputError(f"requires row {row} is all zeros: a query needs at least "
                                  "one feature")
-        if method == "domain":
-            return BatchAllocation(robot=self.domains_[bmu], bmu=bmu)
-        kind = "symbol" if symbol is not None else "other"
-
-        def recalled_cov(rows):
-            rec = self._recalled(kind, bmu[rows], stated[rows],
-                                 None if idx is None else idx[rows])
-            return coverage_of(rec, self._capabilities)
-
-        C = self._capabilities
-        robot = top_associative(coverage_of(stated, C), recalled_cov, self._robot_distances[bmu])
-        return BatchAllocation(robot=robot, bmu=bmu)
-
-    def robot_ranking(self, bmu: np.ndarray) -> np.ndarray:
-        """Robot indices, nearest first, for each flat BMU (the ``ranking`` of
-        the ``domain`` method, as an array of shape (n, robots))."""
-        self._check_fitted()
-        return np.argsort(self._robot_distances[np.asarray(bmu)], axis=1, kind="stable")
+            return "requires", None, stated, bmu
+        idx = np.array([task_index(scn, t) for t in (task if task is not None else symbol)],
+                       dtype=np.int64)
+        if task is not None:
+            return "task", idx, self._requirements[idx], self._best_units(self._task_inputs[idx])
+        symbols = np.eye(len(scn.tasks), self._wT.shape[0])[idx]
+        return "symbol", idx, np.zeros((len(idx), len(scn.features))), self._best_units(symbols)
 
     def _requirement_rows(self, requires) -> np.ndarray:
         scn = self.scenario_

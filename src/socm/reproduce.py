@@ -167,7 +167,7 @@ def _figures(result: Reproduction, out: Path) -> None:
         "fig2b": plotting.feature_map_figure(m.task_bmus_, m.lattice_shape, ids,
                                              f"Fig. 2b: feature map after {m.iterations} "
                                              "iterations"),
-        "fig3": plotting.qe_figure(m.map_.qe_history_, m.qe_interval, m.iterations),
+        "fig3": plotting.qe_figure(m.map_.qe_history_, m.map_.qe_interval, m.iterations),
         "fig4": plotting.contextual_map_figure(m, title="Fig. 4: contextual map"),
         "fig5": plotting.domains_figure(m, title="Fig. 5: nested robot domains"),
     }
