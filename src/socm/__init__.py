@@ -8,6 +8,7 @@ domain holds their best-matching unit.
 """
 
 from .allocation import Allocation, BatchAllocation
+from .ensemble import Ensemble, EnsembleAllocation
 from .errors import InputError, ModelFileError, ScenarioError
 from .model import SOCM
 from .scenario import Feature, Robot, Scenario, ScenarioWarning, Task, load_scenario
@@ -17,6 +18,8 @@ __all__ = [
     "SOCM",
     "Allocation",
     "BatchAllocation",
+    "Ensemble",
+    "EnsembleAllocation",
     "Feature",
     "InputError",
     "ModelFileError",

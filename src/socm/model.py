@@ -109,13 +109,32 @@ class SOCM:
         return SelfOrganizingMap(**params)
 
     def fit(self, scenario: Scenario | str | Path,
-            progress: Callable[[int, int], None] | None = None) -> SOCM:
-        """Learn the tasks of ``scenario`` and build the contextual map and domains."""
+            progress: Callable[[int, int], None] | None = None,
+            sample: np.ndarray | None = None) -> SOCM:
+        """Learn the tasks of ``scenario`` and build the contextual map and domains.
+
+        ``sample`` (task indices, repeats allowed) trains on those tasks only, as
+        for a bootstrap resample; the contextual map still labels every task.
+        """
         scenario = load_scenario(scenario)
         X = task_inputs(scenario)
         self.scenario_ = scenario
-        self.map_ = self.make_map(scenario).fit(X, progress=progress)
+        train = X if sample is None else X[np.asarray(sample, dtype=np.int64)]
+        self.map_ = self.make_map(scenario).fit(train, progress=progress)
         return self._build(X)
+
+    @classmethod
+    def from_weights(cls, scenario: Scenario, weights: np.ndarray,
+                     qe_history: np.ndarray | None = None, **params) -> SOCM:
+        """A fitted model from trained weights (rows, cols, dim), e.g. read from a file."""
+        model = cls(**params)
+        som = model.make_map(scenario)
+        som.weights_ = np.asarray(weights, dtype=np.float64)
+        som.qe_history_ = np.asarray([] if qe_history is None else qe_history, dtype=np.float64)
+        som.n_features_in_ = som.weights_.shape[2]
+        model.scenario_ = scenario
+        model.map_ = som
+        return model._build()
 
     def _build(self, X: np.ndarray | None = None) -> SOCM:
         """Contextual map and domains from the trained weights (section II.D)."""

@@ -1,9 +1,11 @@
 """Model files: one ``.npz`` archive of plain arrays, never pickle.
 
-Members: ``format`` (the string ``"socm-model"``), ``version``, ``weights``
-(rows, cols, dim), ``qe_history``, ``params`` (JSON of the hyperparameters)
-and ``scenario`` (JSON of the scenario). Strings are stored as NumPy unicode
-arrays, which load with ``allow_pickle=False``.
+Members: ``format`` (``"socm-model"``, or ``"socm-ensemble"``), ``version``,
+``weights`` (rows, cols, dim; an ensemble stacks its maps first),
+``qe_history``, ``params`` (JSON of the hyperparameters), ``scenario`` (JSON
+of the scenario), and for an ensemble ``seeds`` and ``samples`` (bootstrap
+task indices per map, or an empty array). Strings are stored as NumPy
+unicode arrays, which load with ``allow_pickle=False``.
 """
 
 from __future__ import annotations
@@ -23,24 +25,31 @@ from .scenario import ScenarioWarning, validate_scenario
 __all__ = ["FORMAT", "VERSION", "load_model", "save_model"]
 
 FORMAT = "socm-model"
+ENSEMBLE_FORMAT = "socm-ensemble"
 VERSION = 1
 _ZIP_MAGIC = b"PK\x03\x04"
 _MEMBERS = ("format", "version", "weights", "qe_history", "params", "scenario")
 
 
 def _arrays(model) -> dict[str, np.ndarray]:
-    return {
-        "format": np.array(FORMAT),
-        "version": np.array(VERSION),
-        "weights": model.map_.weights_,
-        "qe_history": model.map_.qe_history_,
-        "params": np.array(json.dumps(model.get_params(), sort_keys=True)),
-        "scenario": np.array(model.scenario_.to_json()),
-    }
+    from .ensemble import Ensemble
+
+    common = {"version": np.array(VERSION),
+              "params": np.array(json.dumps(model.get_params(), sort_keys=True)),
+              "scenario": np.array(model.scenario_.to_json())}
+    if not isinstance(model, Ensemble):
+        return {"format": np.array(FORMAT), **common, "weights": model.map_.weights_,
+                "qe_history": model.map_.qe_history_}
+    samples = np.stack(model.samples_) if model.bootstrap else np.zeros((0,), np.int64)
+    return {"format": np.array(ENSEMBLE_FORMAT), **common,
+            "weights": np.stack([m.map_.weights_ for m in model.members_]),
+            "qe_history": np.stack([m.map_.qe_history_ for m in model.members_]),
+            "seeds": np.array(model.seeds_, dtype=np.int64), "samples": samples}
 
 
 def save_model(model, path: str | Path) -> None:
-    """Write a fitted :class:`~socm.SOCM`; same model, same bytes."""
+    """Write a fitted :class:`~socm.SOCM` or :class:`~socm.Ensemble`; same model, same
+    bytes."""
     model._check_fitted()
     if model.random_state is not None and not isinstance(model.random_state, int):
         raise InputError("only models seeded with an integer (or None) can be saved")
@@ -56,14 +65,16 @@ def _read_members(path: Path) -> dict[str, np.ndarray]:
         if magic != _ZIP_MAGIC:  # not even a zip archive: say so, not numpy's pickle advice
             raise ModelFileError(f"{path}: not a socm model file (not an .npz archive)")
         with np.load(path, allow_pickle=False) as data:
-            missing = [m for m in _MEMBERS if m not in data.files]
-            if "format" in missing or (not missing and str(data["format"]) != FORMAT):
+            kind = str(data["format"]) if "format" in data.files else None
+            if kind not in (FORMAT, ENSEMBLE_FORMAT):
                 raise ModelFileError(f"{path}: not a socm model file (it has no socm "
                                      "'format' member)")
+            wanted = _MEMBERS + (("seeds", "samples") if kind == ENSEMBLE_FORMAT else ())
+            missing = [m for m in wanted if m not in data.files]
             if missing:
                 raise ModelFileError(f"{path}: damaged socm model file (missing "
                                      f"{', '.join(missing)})")
-            return {m: data[m] for m in _MEMBERS}
+            return {m: data[m] for m in wanted}
     except ModelFileError:
         raise
     except FileNotFoundError:
@@ -93,22 +104,40 @@ def load_model(path: str | Path):
         with warnings.catch_warnings():  # warned about when the model was trained
             warnings.simplefilter("ignore", ScenarioWarning)
             scenario = validate_scenario(json.loads(str(m["scenario"])), f"{path}:scenario")
-        model = SOCM(**params)
         weights = np.asarray(m["weights"], dtype=np.float64)
         qe_history = np.asarray(m["qe_history"], dtype=np.float64)
-    except (json.JSONDecodeError, TypeError, ValueError, ScenarioError) as exc:
+        if str(m["format"]) == ENSEMBLE_FORMAT:
+            return _ensemble(path, m, params, scenario, weights, qe_history)
+        _check_weights(path, weights, scenario)
+        return SOCM.from_weights(scenario, weights, qe_history, **params)
+    except (json.JSONDecodeError, TypeError, ValueError, KeyError, ScenarioError) as exc:
+        # e.g. an unknown parameter or domain mode, or non-numeric arrays
         raise ModelFileError(f"{path}: damaged socm model file ({exc})") from None
+
+
+def _check_weights(path: Path, weights: np.ndarray, scenario) -> None:
     dim = len(scenario.tasks) + len(scenario.features)
     if weights.ndim != 3 or weights.shape[2] != dim or not np.isfinite(weights).all():
         raise ModelFileError(f"{path}: damaged socm model file (weights of shape "
                              f"{weights.shape} do not fit the scenario's {dim} dimensions)")
-    som = model.make_map(scenario)
-    som.weights_ = weights
-    som.qe_history_ = qe_history
-    som.n_features_in_ = dim
-    model.scenario_ = scenario
-    model.map_ = som
-    try:
-        return model._build()
-    except ValueError as exc:  # e.g. an unknown domain mode in params
-        raise ModelFileError(f"{path}: damaged socm model file ({exc})") from None
+
+
+def _ensemble(path: Path, m: dict, params: dict, scenario, weights, qe_history):
+    from .ensemble import Ensemble
+    from .model import SOCM
+
+    seeds = [int(s) for s in np.asarray(m["seeds"], dtype=np.int64)]
+    if weights.ndim != 4 or len(weights) != len(seeds) or len(qe_history) != len(seeds):
+        raise ModelFileError(f"{path}: damaged socm ensemble file (weights, QE histories "
+                             "and seeds do not match)")
+    member = params["params"]
+    ensemble = Ensemble(n_maps=params["n_maps"], bootstrap=params["bootstrap"],
+                        keep=params["keep"], random_state=params["random_state"], **member)
+    for w in weights:
+        _check_weights(path, w, scenario)
+    ensemble.members_ = [SOCM.from_weights(scenario, w, q, **member, random_state=s)
+                         for w, q, s in zip(weights, qe_history, seeds, strict=True)]
+    ensemble.seeds_ = seeds
+    samples = np.asarray(m["samples"], dtype=np.int64)
+    ensemble.samples_ = list(samples) if ensemble.bootstrap else [None] * len(seeds)
+    return ensemble
