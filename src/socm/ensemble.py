@@ -117,8 +117,10 @@ class Ensemble:
                                           and 1 <= self.keep <= self.n_maps):
             raise InputError(f"keep must be an integer in [1, n_maps={self.n_maps}], "
                              f"got {self.keep!r}")
-        if "random_state" in self.params:
-            raise InputError("give the ensemble's random_state, not the members'")
+        try:
+            SOCM(**self.params)
+        except TypeError as exc:
+            raise InputError(f"Ensemble: {exc}") from None
 
     def fit(self, scenario, progress: Callable[[int, int], None] | None = None) -> Ensemble:
         """Train the members (threads, or the Dask cluster) and keep the best."""

@@ -69,7 +69,7 @@ FeatureSet = Annotated[
 _UNION_TAGS = ("list", "mapping")
 
 
-def _as_weights(value: list[str] | dict[str, float]) -> dict[str, float]:
+def as_weights(value: list[str] | dict[str, float]) -> dict[str, float]:
     if isinstance(value, dict):
         return dict(value)
     seen: dict[str, int] = {}
@@ -101,7 +101,7 @@ class Task(_Model):
     @field_validator("requires", mode="after")
     @classmethod
     def _weights(cls, value):
-        weights = _as_weights(value)
+        weights = as_weights(value)
         if not weights:
             raise ValueError("must name at least one feature")
         return weights
@@ -121,7 +121,7 @@ class Robot(_Model):
     @field_validator("capabilities", mode="after")
     @classmethod
     def _weights(cls, value):
-        return _as_weights(value)
+        return as_weights(value)
 
 
 class ScenarioWarning(UserWarning):
@@ -199,17 +199,23 @@ def _unique(items, kind: str, attr: str, what: str) -> None:
         seen[key] = i
 
 
-def _read(path: Path) -> Any:
-    """Parse a YAML or JSON file, chosen by extension."""
+def read_data(path: Path, builtins: bool = True) -> Any:
+    """Parse a YAML or JSON file, chosen by extension.
+
+    Problems raise :class:`ScenarioError` without a source (see
+    :meth:`ScenarioError.located`). ``builtins``: mention the built-in scenarios
+    in the messages (for scenario files; off for other files).
+    """
     suffix = path.suffix.lower()
     if suffix not in (".yaml", ".yml", ".json"):
         names = ", ".join(sorted(BUILTIN))
+        also = f" (or a built-in scenario: {names})" if builtins else ""
         raise ScenarioError(f"unsupported file type '{suffix or path.name}': use .yaml, .yml "
-                            f"or .json (or a built-in scenario: {names})")
+                            f"or .json{also}")
     try:
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
-        hint = suggest(path.name, BUILTIN)
+        hint = suggest(path.name, BUILTIN) if builtins else ""
         raise ScenarioError(f"no such file{hint}") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise ScenarioError(f"cannot read file ({exc.__class__.__name__}: {exc})") from None
@@ -232,7 +238,7 @@ def _describe(value: Any) -> str:
     return text if len(text) <= 40 else text[:37] + "..."
 
 
-def _first_problem(exc: ValidationError) -> ScenarioError:
+def first_problem(exc: ValidationError) -> ScenarioError:
     """The first pydantic error as a :class:`ScenarioError` with a clean location."""
     err = exc.errors(include_url=False)[0]
     original = (err.get("ctx") or {}).get("error")
@@ -270,7 +276,7 @@ def validate_scenario(data: Any, source: str = "<data>") -> Scenario:
     try:
         scenario = Scenario.model_validate(data)
     except ValidationError as exc:
-        raise _first_problem(exc).located(source) from None
+        raise first_problem(exc).located(source) from None
     except ScenarioError as exc:
         raise exc.located(source) from None
     for i, robot in enumerate(scenario.robots):
@@ -303,7 +309,7 @@ def load_scenario(source: str | Path | Scenario) -> Scenario:
         return validate_scenario(yaml.safe_load(text), source)
     path = Path(source)
     try:
-        data = _read(path)
+        data = read_data(path)
     except ScenarioError as exc:
         raise exc.located(str(path)) from None
     return validate_scenario(data, str(path))
