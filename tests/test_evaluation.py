@@ -64,7 +64,8 @@ def matched():
 
 
 def test_matched_robots_every_method_agrees_with_the_oracle(matched):
-    for method in METHODS:
+    assert set(matched) == set(METHODS) - {"ensemble"}
+    for method in set(METHODS) - {"ensemble"}:
         for kind in ("learned", "novel"):
             assert matched[method][kind]["mean"] == 1.0, (method, kind)
         assert matched[method]["coverage"]["mean"] == 1.0
@@ -102,7 +103,8 @@ def test_a_task_nobody_can_do_is_flagged_by_every_method():
     features = ["f0", "f1", "f2"]
     scn = _scenario({"T0": ["f0"], "T1": ["f1", "f2"]}, {"R0": ["f0"], "R1": ["f1"]},
                     features)
-    res = evaluate([(scn, np.array([[0, 0, 1.0]]))], seeds=2)
+    res = evaluate([(scn, np.array([[0, 0, 1.0]]))], seeds=2, ensemble=(4, 2))
+    assert set(res) == set(METHODS)
     for method in METHODS:
         assert res[method]["infeasible_flagged"]["mean"] == 1.0, method
 

@@ -8,6 +8,7 @@ domain holds their best-matching unit.
 """
 
 from .allocation import Allocation, BatchAllocation
+from .dispatch import Dispatch, dispatch
 from .ensemble import Ensemble, EnsembleAllocation
 from .errors import InputError, ModelFileError, ScenarioError
 from .model import SOCM
@@ -18,6 +19,7 @@ __all__ = [
     "SOCM",
     "Allocation",
     "BatchAllocation",
+    "Dispatch",
     "Ensemble",
     "EnsembleAllocation",
     "Feature",
@@ -30,6 +32,7 @@ __all__ = [
     "ScenarioWarning",
     "SelfOrganizingMap",
     "Task",
+    "dispatch",
     "lattice_shape",
     "load_scenario",
 ]

@@ -7,7 +7,8 @@ Two methods rank the robots for a query whose BMU is known:
 - ``"associative"`` (default): the map as an associative memory. The query's
   stated requirements count first (weighted coverage), requirements recalled
   from the BMU's neighbourhood decide between robots that cover the stated
-  ones equally, and the map distance decides what is still tied. A
+  ones equally, then the closest fit (least capability to spare beyond what
+  is asked and recalled), and the map distance decides what is still tied. A
   symbol-only query states nothing; its recalled requirements are those
   learned for the task.
 
@@ -29,6 +30,7 @@ __all__ = [
     "Allocation",
     "BatchAllocation",
     "coverage_of",
+    "excess",
     "rank_associative",
     "recalled_requirements",
     "split_coverage",
@@ -63,34 +65,47 @@ def recalled_requirements(stated: np.ndarray, recall: np.ndarray) -> np.ndarray:
     return np.where((stated <= 0) & (recall >= RECALL_THRESHOLD), np.minimum(recall, 1.0), 0.0)
 
 
-def _keys(stated_cov, recalled_cov, distance):
-    return (np.round(stated_cov, _DECIMALS), np.round(recalled_cov, _DECIMALS), distance)
+def excess(requirements: np.ndarray, C: np.ndarray) -> np.ndarray:
+    """Capability weight each robot has beyond the requirements (rows x robots)."""
+    return (C.sum(axis=1)[None, :] - (requirements > 0) @ C.T)
 
 
-def rank_associative(stated_cov: np.ndarray, recalled_cov: np.ndarray,
+def rank_associative(stated_cov: np.ndarray, recalled_cov: np.ndarray, spare: np.ndarray,
                      distance: np.ndarray) -> np.ndarray:
     """Robot order per query: stated coverage, then recalled coverage (both
-    descending), then map distance (ascending); full ties keep robot order."""
-    k1, k2, k3 = _keys(stated_cov, recalled_cov, distance)
-    return np.lexsort((k3, -k2, -k1), axis=-1)
+    descending), then spare capability (ascending: the closest fit first, which
+    leaves versatile robots free), then map distance (ascending); full ties
+    keep robot order."""
+    keys = [np.round(k, _DECIMALS) for k in (-stated_cov, -recalled_cov, spare)]
+    return np.lexsort((distance, *keys[::-1]), axis=-1)
 
 
-def top_associative(stated_cov: np.ndarray, recalled_cov_fn, distance: np.ndarray
-                    ) -> np.ndarray:
-    """The first robot of :func:`rank_associative`, computed only as far as needed.
+def top_associative(keys) -> np.ndarray:
+    """The first robot of :func:`rank_associative`, each key computed only where needed.
 
-    ``recalled_cov_fn(rows)`` returns the recalled coverage of those query rows;
-    it is called only for queries whose stated coverage ties.
+    ``keys`` are callables ``key(rows) -> (len(rows), robots)`` array, smaller
+    is better, in order of precedence; the first is called with ``rows=None``
+    (all queries), each later one only for the queries still tied.
     """
-    k1 = np.round(stated_cov, _DECIMALS)
-    best = k1 == k1.max(axis=1, keepdims=True)
-    choice = np.argmax(best, axis=1)
-    tied = np.flatnonzero(best.sum(axis=1) > 1)
-    if tied.size:
-        k2 = np.where(best[tied], np.round(recalled_cov_fn(tied), _DECIMALS), -np.inf)
-        best2 = k2 == k2.max(axis=1, keepdims=True)
-        k3 = np.where(best2, distance[tied], np.inf)
-        choice[tied] = np.argmin(k3, axis=1)
+    rows = None
+    choice = None
+    tied_rows = None
+    for key in keys:
+        if choice is None:
+            k = key(None)
+            rows = np.arange(len(k))
+            allowed = np.ones(k.shape, dtype=bool)
+            choice = np.zeros(len(k), dtype=np.int64)
+            tied_rows, tied_allowed = rows, allowed
+        else:
+            k = key(tied_rows)
+        k = np.where(tied_allowed, np.round(k, _DECIMALS), np.inf)
+        best = k == k.min(axis=1, keepdims=True)
+        choice[tied_rows] = np.argmax(best, axis=1)
+        still = best.sum(axis=1) > 1
+        tied_rows, tied_allowed = tied_rows[still], best[still]
+        if not tied_rows.size:
+            break
     return choice
 
 

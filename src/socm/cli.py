@@ -116,6 +116,34 @@ RequiresOpt = Annotated[str | None, typer.Option(
                        '"Feature=0.5" gives a weight.')]
 
 
+class Method(StrEnum):
+    associative = "associative"
+    domain = "domain"
+
+
+class Policy(StrEnum):
+    allocate = "allocate"
+    refuse = "refuse"
+    coalition = "coalition"
+
+
+MethodOpt = Annotated[Method, typer.Option(
+    help="How robots are ranked: 'associative' (the stated requirements' coverage, then "
+         "requirements recalled from the map) or 'domain' (the paper's: the owner of the "
+         "BMU's domain).")]
+PolicyOpt = Annotated[Policy, typer.Option(
+    help="When the best robot lacks requirements: 'allocate' it anyway (the paper's), "
+         "'refuse' (send nobody) or send the smallest 'coalition' that covers them.")]
+MaxTeamOpt = Annotated[int, typer.Option("--max-team", min=1, metavar="K",
+                                         help="Largest coalition (k of kWTA), >= 1.")]
+
+
+def _weights_text(weights: dict[str, float]) -> str:
+    """``{"Fast": 0.5, "Aquatic": 1.0}`` -> ``"Fast=0.5, Aquatic"``; ``"-"`` when empty."""
+    return ", ".join(name if w == 1.0 else f"{name}={w:.3g}"
+                     for name, w in weights.items()) or "-"
+
+
 @app.command("scenario")
 def scenario_cmd(source: Annotated[str, typer.Argument(
         help=f"A built-in scenario ({', '.join(BUILTIN)}) or a scenario file.")]) -> None:
@@ -209,14 +237,32 @@ def train_cmd(
     algorithm: Annotated[Algorithm, typer.Option(
         help="Training rule: online updates (the paper's) or Kohonen's batch map.")
                          ] = Algorithm.online,
+    ensemble: Annotated[int | None, typer.Option(
+        min=1, help="Train K maps that allocate by consensus.")] = None,
+    bootstrap: Annotated[bool, typer.Option(
+        "--bootstrap", help="With --ensemble: each map on a bootstrap resample of the tasks."
+    )] = False,
+    keep: Annotated[int | None, typer.Option(
+        min=1, help="With --ensemble: keep the best maps by QE and TE.")] = None,
+    scheduler: Annotated[str | None, typer.Option(
+        help="With --ensemble: train on the Dask cluster at this address.")] = None,
+    jobs: Annotated[int, typer.Option(min=1, help="With --ensemble: threads here.")] = 2,
 ) -> None:
-    """Train a map on a scenario and save the model."""
+    """Train a map (or an ensemble of maps) on a scenario and save the model."""
     _model_path(output)
     if (rows is None) != (cols is None):
         raise InputError("give both --rows and --cols, or neither")
+    if ensemble is None and (bootstrap or keep is not None or scheduler is not None):
+        raise InputError("--bootstrap, --keep and --scheduler go with --ensemble K")
+    if ensemble is not None and keep is not None and keep > ensemble:
+        raise InputError(f"--keep {keep} is more than --ensemble {ensemble}")
     scn = load_scenario(scenario)
-    model = SOCM(rows=rows, cols=cols, iterations=iterations, sigma0=sigma0, eta0=eta0,
-                 random_state=seed, domains=domains.value, algorithm=algorithm.value)
+    params = dict(rows=rows, cols=cols, iterations=iterations, sigma0=sigma0, eta0=eta0,
+                  domains=domains.value, algorithm=algorithm.value)
+    if ensemble is not None:
+        _train_ensemble(scn, output, seed, params, ensemble, bootstrap, keep, scheduler, jobs)
+        return
+    model = SOCM(**params, random_state=seed)
     som = model.make_map(scn)
     dim = len(scn.tasks) + len(scn.features)
     per_step = len(scn.tasks) if algorithm is Algorithm.batch else 1  # inputs per iteration
@@ -249,18 +295,51 @@ def train_cmd(
     out.print(table)
 
 
+def _train_ensemble(scn, output: Path, seed: int, params: dict, n_maps: int, bootstrap: bool,
+                    keep: int | None, scheduler: str | None, jobs: int) -> None:
+    from .ensemble import Ensemble
+
+    start = time.perf_counter()
+    model = Ensemble(n_maps, bootstrap=bootstrap, keep=keep, random_state=seed, n_jobs=jobs,
+                     scheduler=scheduler, **params).fit(scn)
+    seconds = time.perf_counter() - start
+    model.save(output)
+    X = model.members_[0]._task_inputs
+    qe = [m.map_.quantization_error(X) for m in model.members_]
+    te = [m.map_.topographic_error(X) for m in model.members_]
+    table = Table(title=f"trained an ensemble on '{scn.name}' -> {output}")
+    table.add_column("")
+    table.add_column("value")
+    for key, value in (
+        ("maps", f"{len(model.members_)} of {n_maps} trained" + (" (bootstrap)" if bootstrap
+                                                                 else "")),
+        ("lattice", "{} x {}".format(*model.members_[0].lattice_shape)),
+        ("algorithm / iterations", f"{params['algorithm']} / {params['iterations']}"),
+        ("seed", str(seed)),
+        ("quantization error", f"{min(qe):.4f} .. {max(qe):.4f}"),
+        ("topographic error", f"{min(te):.4f} .. {max(te):.4f}"),
+        ("trained on", scheduler or f"{jobs} threads"),
+        ("training time", f"{seconds * 1e3:.1f} ms"),
+    ):
+        table.add_row(key, value)
+    out.print(table)
+
+
 @app.command("allocate")
 def allocate_cmd(
     model_file: Annotated[Path, typer.Argument(metavar="MODEL", help="A model file (.npz).")],
     task: TaskOpt = None,
     symbol: SymbolOpt = None,
     requires: RequiresOpt = None,
+    method: MethodOpt = Method.associative,
+    policy: PolicyOpt = Policy.allocate,
+    max_team: MaxTeamOpt = 3,
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
 ) -> None:
-    """Allocate a task, a bare symbol or a list of requirements to a robot."""
+    """Allocate a task, a bare symbol or a list of requirements to a robot (or a team)."""
     query = _query(task, symbol, requires)
     model = SOCM.load(model_file)
-    a = model.allocate(**query)
+    a = model.allocate(**query, method=method.value, policy=policy.value, max_team=max_team)
     if as_json:
         sys.stdout.write(json.dumps(a.to_dict()) + "\n")
         return
@@ -268,14 +347,22 @@ def allocate_cmd(
                         f"{', '.join(a.requirements) if requires else next(iter(query.values()))}")
     table.add_column("")
     table.add_column("value")
-    for key, value in (("robot", a.robot), ("BMU (row, col)", str(a.bmu)),
-                       ("nearest task", a.nearest_task), ("distance", f"{a.distance:.4f}"),
-                       ("feasible", "yes" if a.feasible else "no: the robot lacks some "
-                                                             "requirements"),
-                       ("covered", ", ".join(a.covered) or "-"),
-                       ("missing", ", ".join(a.missing) or "-"),
-                       ("ranking", ", ".join(f"{r['robot']} ({r['distance']:.3f})"
-                                             for r in a.ranking))):
+    rows = [("robot", a.robot if a.robot is not None else "nobody"),
+            ("method", a.method), ("policy", a.policy),
+            ("team", ", ".join(a.team) or "nobody"),
+            ("BMU (row, col)", str(a.bmu)),
+            ("nearest task", a.nearest_task), ("distance", f"{a.distance:.4f}"),
+            ("given", _weights_text(a.given)), ("recalled", _weights_text(a.recalled)),
+            ("coverage", f"{a.coverage:.4f} (best-ranked robot)"),
+            ("feasible", "yes" if a.feasible else "no: the robot lacks some requirements"),
+            ("covered", ", ".join(a.covered) or "-"),
+            ("missing", ", ".join(a.missing) or "-"),
+            ("uncovered", ", ".join(a.uncovered) or "-")]
+    if a.nobody_has:
+        rows.append(("nobody has", ", ".join(a.nobody_has)))
+    rows.append(("ranking", ", ".join(f"{r['robot']} (coverage {r['coverage']:.3f}, distance "
+                                      f"{r['distance']:.3f})" for r in a.ranking)))
+    for key, value in rows:
         table.add_row(key, value)
     out.print(table)
 
@@ -287,6 +374,7 @@ def show_cmd(
     task: TaskOpt = None,
     symbol: SymbolOpt = None,
     requires: RequiresOpt = None,
+    method: MethodOpt = Method.associative,
 ) -> None:
     """Draw the contextual map with the robot domains, and a query's BMU."""
     from . import plotting
@@ -300,12 +388,52 @@ def show_cmd(
     model = SOCM.load(model_file)
     bmu, title = None, f"{model.scenario_.name}: contextual map and robot domains"
     if query is not None:
-        a = model.allocate(**query)
-        bmu, title = a.bmu, f"{title}\nquery BMU {a.bmu} -> {a.robot}"
+        a = model.allocate(**query, method=method.value)
+        bmu, title = a.bmu, f"{title}\nquery BMU {a.bmu} -> {a.robot} ({a.method})"
     fig = plotting.domains_figure(model, query_bmu=bmu, title=title)
     with atomic_path(output) as tmp:
         plotting.save_figure(fig, tmp)
     out.print(f"wrote {output}")
+
+
+@app.command("dispatch")
+def dispatch_cmd(
+    model_file: Annotated[Path, typer.Argument(metavar="MODEL", help="A model file (.npz).")],
+    tasks_file: Annotated[Path, typer.Argument(
+        metavar="TASKS", help="A tasks file (.yaml, .yml or .json): a list under 'tasks:' of "
+                              "task ids, {symbol: ID} and {requires: [features]}.")],
+    optimal: Annotated[bool, typer.Option(
+        "--optimal", help="Assign by the Hungarian method, maximising the total coverage, "
+                          "instead of in order.")] = False,
+    method: MethodOpt = Method.associative,
+    as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
+) -> None:
+    """Dispatch a list of tasks to the robots, one task per robot; the rest wait."""
+    from .dispatch import dispatch, load_tasks
+
+    model = SOCM.load(model_file)
+    result = dispatch(model, load_tasks(tasks_file, model.scenario_), optimal=optimal,
+                      method=method.value)
+    if as_json:
+        sys.stdout.write(json.dumps(result.to_dict()) + "\n")
+        return
+    rule = f"{'optimal total' if optimal else 'in order'}, {method.value} ranking"
+    table = Table(title=f"dispatch of {tasks_file}: {len(result.assignments)} assigned, "
+                        f"{len(result.waiting)} waiting ({rule})")
+    for col in ("task", "robot", "coverage"):
+        table.add_column(col)
+    for a in result.assignments:
+        table.add_row(a["task"], a["robot"], f"{a['coverage']:.3f}")
+    table.add_section()
+    table.add_row("total", "", f"{result.total_coverage:.3f}")
+    out.print(table)
+    if result.waiting:
+        waiting = Table(title="waiting")
+        for col in ("task", "for robot", "reason"):
+            waiting.add_column(col)
+        for w in result.waiting:
+            waiting.add_row(w["task"], w["robot"] or "-", w["reason"])
+        out.print(waiting)
 
 
 @app.command("reproduce")

@@ -211,7 +211,7 @@ def _train_on_cluster(address: str, scenario: Scenario, params: dict, seeds, sam
         raise InputError("--scheduler needs dask.distributed: pip install 'dask[distributed]'"
                          ) from None
     try:
-        client = Client(address, timeout="10s")
+        client = Client(address, timeout="5s")
     except (OSError, TimeoutError) as exc:
         raise InputError(f"cannot reach the Dask scheduler at {address} ({exc})") from None
     with client:

@@ -39,7 +39,7 @@ from .model import SOCM
 __all__ = ["FULL", "KINDS", "METHODS", "QUICK", "BenchPlan", "batch_gap", "chosen_coverage",
            "evaluate", "in_best", "plan_cases", "run_bench", "scaling", "stability"]
 
-METHODS = ("socm", "socm_domain", "direct", "oracle", "greedy", "hungarian")
+METHODS = ("socm", "socm_domain", "ensemble", "direct", "oracle", "greedy", "hungarian")
 #: The SOCM rows: its default (associative) method and the paper's literal one.
 SOCM_METHODS = {"socm": "associative", "socm_domain": "domain"}
 KINDS = ("learned", "symbol_only", "novel")
@@ -59,10 +59,13 @@ class BenchPlan:
     scaling_iterations: int
     tasks_axis: tuple[int, ...]
     features_axis: tuple[int, ...]
+    ensemble_maps: int = 32
+    ensemble_seeds: int = 3
     minisom_max_inputs: int = 100_000
 
     def describe(self) -> str:
-        return (f"{len(self.scenarios)} scenarios x {self.seeds} seeds, {self.novel} novel "
+        return (f"{len(self.scenarios)} scenarios x {self.seeds} seeds (ensembles of "
+                f"{self.ensemble_maps} maps: x {self.ensemble_seeds} seeds), {self.novel} novel "
                 f"queries each; scaling on lattices {', '.join(f'{n}x{n}' for n in self.lattices)}"
                 f" and inputs {', '.join(f'{n:,}x{d}' for n, d in self.inputs)}")
 
@@ -89,7 +92,7 @@ FULL = BenchPlan(
     seeds=20, novel=500, lattices=(8, 16, 32, 50),
     inputs=((1_000, 16), (10_000, 32), (100_000, 64)),
     scaling_iterations=10_000, tasks_axis=(10, 30, 100, 300, 1000),
-    features_axis=(8, 16, 32, 64, 128),
+    features_axis=(8, 16, 32, 64, 128), ensemble_seeds=5,
 )
 
 
@@ -175,7 +178,29 @@ def _median_time(fn: Callable[[], object], repeat: int = 3) -> float:
     return float(np.median(times))
 
 
-def _evaluate_scenario(scn, Q: np.ndarray, seeds: int, runs: _Runs, index: int) -> None:
+def _evaluate_ensembles(scn, Q, ids, maps: int, seeds: int, covs, best, able, runs: _Runs,
+                        index: int) -> None:
+    """The consensus of ``maps`` maps (associative method), one ensemble per seed."""
+    from .ensemble import Ensemble
+
+    for seed in range(seeds):
+        start = time.perf_counter()
+        ens = Ensemble(maps, random_state=seed).fit(scn)
+        train_seconds = time.perf_counter() - start
+        chosen = {"learned": ens.allocate_many(task=ids)[0],
+                  "symbol_only": ens.allocate_many(symbol=ids)[0],
+                  "novel": ens.allocate_many(requires=Q)[0]}
+        alloc = _median_time(lambda e=ens: e.allocate_many(requires=Q), repeat=1)
+        _single_query_metrics(runs, "ensemble", chosen, covs, best, able)
+        _batch_metrics(runs, "ensemble", None, covs["learned"], 0.0)
+        runs.add("ensemble", "train_seconds", train_seconds)
+        runs.add("ensemble", "allocate_seconds", alloc / len(Q))
+        for kind in KINDS:
+            runs.answer("ensemble", f"{index}:{kind}", chosen[kind])
+
+
+def _evaluate_scenario(scn, Q: np.ndarray, seeds: int, runs: _Runs, index: int,
+                       ensemble: tuple[int, int] = (0, 0)) -> None:
     R, C = requirement_matrix(scn), capability_matrix(scn)
     covs = {"learned": baselines.coverage(R, C), "novel": baselines.coverage(Q, C)}
     covs["symbol_only"] = covs["learned"]
@@ -231,6 +256,8 @@ def _evaluate_scenario(scn, Q: np.ndarray, seeds: int, runs: _Runs, index: int) 
                 if single[kind] is not None:
                     runs.answer(method, f"{index}:{kind}", single[kind])
 
+    if ensemble[0]:
+        _evaluate_ensembles(scn, Q, ids, *ensemble, covs, best, able, runs, index)
 
 def stability(answers: list[np.ndarray]) -> float:
     """Mean over queries of the share of seeds that give the most common answer.
@@ -250,8 +277,10 @@ def plan_cases(plan: BenchPlan):
                                        seed=10_000 + spec["seed"])
 
 
-def evaluate(cases, seeds: int, progress: Callable[[int, int], None] | None = None) -> dict:
-    """Every method on every (scenario, novel queries) case with ``seeds`` SOCM seeds.
+def evaluate(cases, seeds: int, progress: Callable[[int, int], None] | None = None,
+             ensemble: tuple[int, int] = (0, 0)) -> dict:
+    """Every method on every (scenario, novel queries) case with ``seeds`` SOCM seeds,
+    and ``ensemble = (maps, seeds)`` ensembles (none by default).
 
     Returns ``{method: {metric: {"mean", "min", "median", "max"}}}``.
     """
@@ -259,11 +288,13 @@ def evaluate(cases, seeds: int, progress: Callable[[int, int], None] | None = No
     runs = _Runs()
     SOCM(random_state=0).fit("paper")  # compiled code loaded before anything is timed
     for i, (scn, Q) in enumerate(cases):
-        _evaluate_scenario(scn, np.asarray(Q, dtype=np.float64), seeds, runs, i)
+        _evaluate_scenario(scn, np.asarray(Q, dtype=np.float64), seeds, runs, i, ensemble)
         if progress is not None:
             progress(i + 1, len(cases))
     methods = {}
     for method in METHODS:
+        if not runs.values[method]:  # not evaluated (the ensemble, unless asked for)
+            continue
         per = {metric: _summary(v) for metric, v in runs.values[method].items()}
         stab = [stability(a) for a in runs.answers[method].values()]
         per["stability"] = _summary(stab)
@@ -365,7 +396,8 @@ def run_bench(plan: BenchPlan, quick: bool,
     def stage(name):
         return None if progress is None else (lambda done, total: progress(name, done, total))
 
-    methods = evaluate(plan_cases(plan), plan.seeds, stage("evaluating methods"))
+    methods = evaluate(plan_cases(plan), plan.seeds, stage("evaluating methods"),
+                       ensemble=(plan.ensemble_maps, plan.ensemble_seeds))
     scale = scaling(plan, stage("timing"))
     return {
         "methods": {m: {k: v["mean"] for k, v in per.items()} for m, per in methods.items()},

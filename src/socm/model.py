@@ -15,6 +15,7 @@ from .allocation import (
     Allocation,
     BatchAllocation,
     coverage_of,
+    excess,
     rank_associative,
     recalled_requirements,
     split_coverage,
@@ -204,7 +205,8 @@ class SOCM:
         if method == "domain":
             return np.argsort(distance, axis=1, kind="stable")
         C = self._capabilities
-        return rank_associative(coverage_of(stated, C), coverage_of(recalled, C), distance)
+        return rank_associative(coverage_of(stated, C), coverage_of(recalled, C),
+                                excess(stated + recalled, C), distance)
 
     def _recalled(self, kind: str, bmu: np.ndarray, stated: np.ndarray,
                   symbols: np.ndarray | None = None) -> np.ndarray:
@@ -284,7 +286,8 @@ class SOCM:
         """The team sent, the requirements it lacks, and those no robot has."""
         scn = self.scenario_
         names = scn.feature_names
-        required = attribute_code(scn, requirements) > 0
+        weights = attribute_code(scn, requirements)
+        required = weights > 0
         capable = self._capabilities > 0
         nobody = [names[f] for f in np.flatnonzero(required & ~capable.any(axis=0))]
         best = scn.robots[int(order[0])].name
@@ -292,7 +295,7 @@ class SOCM:
             return [best], missing, nobody
         if policy == "refuse":
             return [], list(requirements), nobody
-        team = smallest_team(required, capable, order, max_team)
+        team = smallest_team(weights, capable, order, max_team)
         return ([scn.robots[r].name for r in team.members], [names[f] for f in team.uncovered],
                 nobody)
 
@@ -314,12 +317,17 @@ class SOCM:
         if method == "domain":
             return BatchAllocation(robot=self.domains_[bmu], bmu=bmu)
 
-        def recalled_cov(rows):
-            rec = self._recalled(kind, bmu[rows], stated[rows], None if idx is None else idx[rows])
-            return coverage_of(rec, self._capabilities)
+        C = self._capabilities
 
-        robot = top_associative(coverage_of(stated, self._capabilities), recalled_cov,
-                                self._robot_distances[bmu])
+        def recalled(rows):
+            return self._recalled(kind, bmu[rows], stated[rows], None if idx is None else idx[rows])
+
+        robot = top_associative([
+            lambda rows: -coverage_of(stated, C),
+            lambda rows: -coverage_of(recalled(rows), C),
+            lambda rows: excess(stated[rows] + recalled(rows), C),
+            lambda rows: self._robot_distances[bmu[rows]],
+        ])
         return BatchAllocation(robot=robot, bmu=bmu)
 
     def rank_many(self, requires=None, task: Sequence[str] | None = None,

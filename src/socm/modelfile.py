@@ -34,16 +34,16 @@ _MEMBERS = ("format", "version", "weights", "qe_history", "params", "scenario")
 def _arrays(model) -> dict[str, np.ndarray]:
     from .ensemble import Ensemble
 
-    common = {"version": np.array(VERSION),
-              "params": np.array(json.dumps(model.get_params(), sort_keys=True)),
-              "scenario": np.array(model.scenario_.to_json())}
+    head = {"format": np.array(ENSEMBLE_FORMAT if isinstance(model, Ensemble) else FORMAT),
+            "version": np.array(VERSION)}
+    tail = {"params": np.array(json.dumps(model.get_params(), sort_keys=True)),
+            "scenario": np.array(model.scenario_.to_json())}
     if not isinstance(model, Ensemble):
-        return {"format": np.array(FORMAT), **common, "weights": model.map_.weights_,
-                "qe_history": model.map_.qe_history_}
+        return {**head, "weights": model.map_.weights_, "qe_history": model.map_.qe_history_,
+                **tail}
     samples = np.stack(model.samples_) if model.bootstrap else np.zeros((0,), np.int64)
-    return {"format": np.array(ENSEMBLE_FORMAT), **common,
-            "weights": np.stack([m.map_.weights_ for m in model.members_]),
-            "qe_history": np.stack([m.map_.qe_history_ for m in model.members_]),
+    return {**head, "weights": np.stack([m.map_.weights_ for m in model.members_]),
+            "qe_history": np.stack([m.map_.qe_history_ for m in model.members_]), **tail,
             "seeds": np.array(model.seeds_, dtype=np.int64), "samples": samples}
 
 

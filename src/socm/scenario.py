@@ -70,6 +70,7 @@ _UNION_TAGS = ("list", "mapping")
 
 
 def as_weights(value: list[str] | dict[str, float]) -> dict[str, float]:
+    """A feature set as a mapping name -> weight (a list: weight 1 each, no repeats)."""
     if isinstance(value, dict):
         return dict(value)
     seen: dict[str, int] = {}

@@ -40,8 +40,10 @@ def smallest_team(required: np.ndarray, capable: np.ndarray, ranking, max_size: 
 
     Parameters
     ----------
-    required : bool array (features,)
-        The task's requirements.
+    required : array (features,)
+        The task's requirements: booleans, or weights (a feature is required
+        when its weight is > 0). The greedy fallback counts each newly covered
+        feature by its weight, so a heavy requirement outweighs light ones.
     capable : bool array (robots, features)
         Which robot has which feature.
     ranking : sequence of int
@@ -55,11 +57,13 @@ def smallest_team(required: np.ndarray, capable: np.ndarray, ranking, max_size: 
         ``impossible``: required features no robot at all has (never coverable);
         ``uncovered``: required features the returned team lacks (at least the
         impossible ones). When no team of ``max_size`` covers everything
-        coverable, the team that covers the most, found greedily, is returned.
+        coverable, the team that covers the most requirement weight, found
+        greedily, is returned (members in rank order too).
     """
     if max_size < 1:
         raise ValueError(f"max_size must be >= 1, got {max_size}")
-    required = np.asarray(required, dtype=bool)
+    weight = np.asarray(required, dtype=np.float64)
+    required = weight > 0
     capable = np.asarray(capable, dtype=bool)
     need = np.flatnonzero(required)
     impossible = tuple(int(f) for f in need[~capable[:, need].any(axis=0)])
@@ -75,7 +79,7 @@ def smallest_team(required: np.ndarray, capable: np.ndarray, ranking, max_size: 
         for team in combinations(useful, size):  # lexicographic in rank order
             if _union(masks, team) & target == target:
                 return _team(team, masks, need, impossible)
-    return _team(_greedy(useful, masks, target, max_size), masks, need, impossible)
+    return _team(_greedy(useful, masks, target, max_size, weight), masks, need, impossible)
 
 
 def _mask(bits) -> int:
@@ -92,12 +96,14 @@ def _union(masks: dict, team) -> int:
     return out
 
 
-def _greedy(useful: list[int], masks: dict, target: int, max_size: int) -> tuple[int, ...]:
-    """Set cover by largest new coverage, ties to the better rank."""
+def _greedy(useful: list[int], masks: dict, target: int, max_size: int, weight: np.ndarray
+            ) -> tuple[int, ...]:
+    """Set cover by largest newly covered requirement weight, ties to the better rank;
+    the team is returned in rank order."""
     team: list[int] = []
     covered = 0
     for _ in range(max_size):
-        gains = [(bin(masks[r] & target & ~covered).count("1"), -i, r)
+        gains = [(round(_weight(masks[r] & target & ~covered, weight), 12), -i, r)
                  for i, r in enumerate(useful) if r not in team]
         if not gains or max(gains)[0] == 0:
             break
@@ -106,7 +112,12 @@ def _greedy(useful: list[int], masks: dict, target: int, max_size: int) -> tuple
         covered |= masks[best]
         if covered & target == target:
             break
-    return tuple(team)
+    return tuple(sorted(team, key=useful.index))
+
+
+def _weight(mask: int, weight: np.ndarray) -> float:
+    """Total weight of the features in ``mask``."""
+    return float(sum(weight[f] for f in range(mask.bit_length()) if (mask >> f) & 1))
 
 
 def _team(team, masks: dict, need: np.ndarray, impossible) -> Team:

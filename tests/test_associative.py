@@ -1,0 +1,305 @@
+"""The associative method: stated requirements first, recalled ones break ties.
+
+Known answers come from hand-built scenarios and from the paper's Table II,
+written out here independently of the scenario file; batch queries are
+checked against looping :meth:`SOCM.allocate`.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import math
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose, assert_array_equal
+
+import socm
+from socm.allocation import RECALL_THRESHOLD
+from socm.cli import main
+from socm.contextual import neighbourhood_recall
+from socm.generate import generate_scenario, random_requirements
+
+FEATURES = ["Infrared", "Ultrasonic", "Camera", "CO2 detector", "Pan-tilt", "Arm", "Deploy O2",
+            "Mobile", "Fast", "Battery >3h", "Land", "Aquatic", "Small"]
+# Table II of the paper.
+TABLE_II = {
+    "Robot #1": {"Infrared", "Camera", "Pan-tilt", "Battery >3h", "Land"},
+    "Robot #2": {"Ultrasonic", "Camera", "Arm", "Mobile", "Land"},
+    "Robot #3": {"Ultrasonic", "Deploy O2", "Fast", "Aquatic"},
+}
+ROBOTS = list(TABLE_II)
+
+
+def scenario(features: str, tasks: dict, robots: dict) -> socm.Scenario:
+    """A hand-built scenario: one-letter features, tasks and robots as dicts."""
+    return socm.Scenario.model_validate({
+        "name": "hand-built",
+        "features": [{"name": f, "group": "sensor"} for f in features],
+        "tasks": [{"id": k, "requires": v} for k, v in tasks.items()],
+        "robots": [{"name": k, "capabilities": v} for k, v in robots.items()],
+    })
+
+
+def oracle(requires: dict[str, float]) -> dict[str, float]:
+    """Weighted coverage of each paper robot, from Table II: sum of the weights of
+    the required features it has over the sum of all the weights."""
+    total = sum(requires.values())
+    return {robot: sum(w for f, w in requires.items() if f in caps) / total
+            for robot, caps in TABLE_II.items()}
+
+
+@pytest.fixture(scope="module")
+def paper():
+    return socm.SOCM(random_state=0).fit("paper")
+
+
+def flat(model, bmu) -> int:
+    return bmu[0] * model.lattice_shape[1] + bmu[1]
+
+
+# -- stated requirements decide ------------------------------------------------------
+def paper_queries():
+    """Every query of one to three of the paper's features, unweighted and weighted."""
+    rng = np.random.default_rng(7)
+    for k in (1, 2, 3):
+        for combo in itertools.combinations(FEATURES, k):
+            yield dict.fromkeys(combo, 1.0)
+            yield {f: float(w) for f, w in zip(combo, rng.integers(1, 11, k) / 10, strict=True)}
+
+
+def test_associative_gives_the_best_covering_robot_where_domain_does_not(paper):
+    disagree = []
+    n = 0
+    for requires in paper_queries():
+        cov = oracle(requires)
+        best = max(cov.values())
+        a = paper.allocate(requires=requires)
+        assert a.method == "associative"
+        assert cov[a.robot] == pytest.approx(best, abs=1e-12), requires
+        assert a.coverage == pytest.approx(best, abs=1e-12)
+        assert {r["robot"]: r["coverage"] for r in a.ranking} == pytest.approx(cov, abs=1e-12)
+        d = paper.allocate(requires=requires, method="domain")
+        assert d.method == "domain"
+        if cov[d.robot] < best - 1e-12:
+            disagree.append((requires, d.robot))
+        n += 1
+    assert n == 2 * (13 + 78 + 286)
+    assert disagree  # the paper's rule does not always send the best-covering robot
+    # Only Robot #3 is Fast (Table II); the domain rule sends a robot that is not.
+    fast = paper.allocate(requires=["Fast"], method="domain")
+    assert fast.robot != "Robot #3"
+    assert (fast.covered, fast.missing, fast.coverage) == ([], ["Fast"], 0.0)
+    a = paper.allocate(requires=["Fast"])
+    assert (a.robot, a.covered, a.missing, a.coverage) == ("Robot #3", ["Fast"], [], 1.0)
+
+
+def tie_scenario() -> socm.Scenario:
+    """R0, R1 and R2 all have A; only R1 has B, which task T0 pairs with A; only R2 has G."""
+    return scenario("ABCDEFG", {"T0": ["A", "B"], "T1": ["C", "D"]},
+                    {"R0": ["A"], "R1": ["A", "B", "C", "D", "E", "F"], "R2": ["A", "G"]})
+
+
+def test_recalled_requirement_breaks_a_tie_on_the_stated_ones():
+    m = socm.SOCM(random_state=0).fit(tie_scenario())
+    a = m.allocate(requires=["A"])
+    assert a.nearest_task == "T0"
+    assert a.given == {"A": 1.0}
+    assert a.requirements == {"A": 1.0}
+    # The map recalls B, which T0 requires with A: the share of B around the BMU.
+    share = neighbourhood_recall(m.map_.weights_, 2)[flat(m, a.bmu), 1]
+    assert share >= RECALL_THRESHOLD
+    assert a.recalled == {"B": pytest.approx(share, abs=1e-12)}
+    # All three cover the stated A; R1 alone has the recalled B and wins, although
+    # R0 is nearer on the map (and owns the BMU's domain).
+    assert [(r["robot"], r["coverage"]) for r in a.ranking] == [
+        ("R1", 1.0), ("R0", 1.0), ("R2", 1.0)]
+    assert a.ranking[0]["distance"] > a.ranking[1]["distance"]
+    assert (a.robot, a.covered, a.missing, a.feasible) == ("R1", ["A"], [], True)
+    assert m.allocate(requires=["A"], method="domain").robot == "R0"
+
+
+def test_recalled_requirement_only_breaks_ties():
+    m = socm.SOCM(random_state=0).fit(tie_scenario())
+    a = m.allocate(requires=["A", "G"])
+    assert a.given == {"A": 1.0, "G": 1.0}
+    assert list(a.recalled) == ["B"]
+    # R2 covers both stated features and wins without the recalled B; among R1 and
+    # R0 (half each), the recalled B puts R1 first although R0 is nearer.
+    assert [(r["robot"], r["coverage"]) for r in a.ranking] == [
+        ("R2", 1.0), ("R1", 0.5), ("R0", 0.5)]
+    assert a.ranking[1]["distance"] > a.ranking[2]["distance"]
+    assert (a.robot, a.covered, a.missing, a.coverage) == ("R2", ["A", "G"], [], 1.0)
+    d = m.allocate(requires=["A", "G"], method="domain")
+    assert (d.robot, d.coverage, d.recalled) == ("R0", 0.5, {})
+
+
+def test_symbol_only_query_recalls_the_learned_requirements(paper):
+    for task in paper.scenario_.tasks:
+        learned = dict.fromkeys(task.requires, 1.0)
+        for method in ("associative", "domain"):
+            a = paper.allocate(symbol=task.id, method=method)
+            assert a.given == {}
+            assert a.recalled == learned
+            assert a.requirements == learned
+        # With nothing stated, the associative method judges on the learned ones.
+        a = paper.allocate(symbol=task.id)
+        cov = oracle(learned)
+        assert cov[a.robot] == pytest.approx(max(cov.values()), abs=1e-12), task.id
+        assert a.coverage == pytest.approx(max(cov.values()), abs=1e-12)
+    # Weighted learned requirements are recalled with their weights.
+    m = socm.SOCM(random_state=0).fit(weighted_scenario())
+    a = m.allocate(symbol="T")
+    assert (a.given, a.recalled) == ({}, {"A": 0.2, "B": 0.2, "C": 1.0})
+    assert (a.robot, a.coverage) == ("robot2", pytest.approx(5 / 7))
+
+
+def test_task_query_states_its_requirements(paper):
+    a = paper.allocate(task="Door")
+    assert a.given == dict.fromkeys(
+        ["Infrared", "Ultrasonic", "Camera", "Pan-tilt", "Arm", "Mobile", "Land"], 1.0)
+    assert a.requirements == a.given
+    assert (a.robot, a.coverage) == ("Robot #2", pytest.approx(5 / 7))  # Table II: 5 of 7
+
+
+# -- batch queries -------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def generated():
+    scn = generate_scenario(40, 12, 6, density=0.35, weighted=True, seed=3)
+    return socm.SOCM(random_state=0, iterations=500).fit(scn)
+
+
+@pytest.mark.parametrize("method", ["associative", "domain"])
+@pytest.mark.parametrize("which", ["paper", "generated"])
+def test_allocate_many_equals_looping_allocate(request, which, method):
+    model = request.getfixturevalue(which)
+    scn = model.scenario_
+    names, robots = scn.feature_names, scn.robot_names
+    n_features = len(names)
+    # Binary rows tie often on coverage; weighted rows rarely do.
+    rows = np.vstack([random_requirements(150, n_features, density=0.3, seed=11),
+                      random_requirements(150, n_features, density=0.3, weighted=True,
+                                          seed=12)])
+    batch = model.allocate_many(requires=rows, method=method)
+    ranks = model.rank_many(requires=rows, method=method)
+    assert ranks.shape == (300, len(robots))
+    assert_array_equal(ranks[:, 0], batch.robot)
+    for i, row in enumerate(rows):
+        a = model.allocate(requires={names[j]: float(row[j]) for j in np.flatnonzero(row)},
+                           method=method)
+        assert robots[int(batch.robot[i])] == a.robot, i
+        assert int(batch.bmu[i]) == flat(model, a.bmu)
+        assert [robots[int(r)] for r in ranks[i]] == [r["robot"] for r in a.ranking]
+    for kind in ("task", "symbol"):
+        ids = scn.task_ids
+        batch = model.allocate_many(**{kind: ids}, method=method)
+        ranks = model.rank_many(**{kind: ids}, method=method)
+        assert_array_equal(ranks[:, 0], batch.robot)
+        looped = [model.allocate(**{kind: t}, method=method) for t in ids]
+        assert [robots[int(r)] for r in batch.robot] == [a.robot for a in looped]
+        assert batch.bmu.tolist() == [flat(model, a.bmu) for a in looped]
+
+
+def test_batch_associative_gives_best_coverage_on_generated(generated):
+    scn = generated.scenario_
+    C = np.array([[r.capabilities.get(f, 0.0) for f in scn.feature_names] for r in scn.robots])
+    rows = random_requirements(200, len(scn.features), weighted=True, seed=5)
+    robot = generated.allocate_many(requires=rows).robot
+    cov = (rows @ C.T) / rows.sum(axis=1, keepdims=True)
+    assert_allclose(cov[np.arange(200), robot], cov.max(axis=1), atol=1e-12)
+
+
+# -- the neighbourhood's recall ------------------------------------------------------
+def test_neighbourhood_recall_on_a_1x2_lattice():
+    # One task and two features: unit 0 remembers the task with feature 0, unit 1
+    # the task with feature 1, unit 1 more faintly.
+    weights = np.array([[[0.6, 0.6, 0.0], [0.2, 0.0, 0.2]]])
+    g = math.exp(-1 / 2)  # Gaussian of radius 1 at distance 1
+    expected = [[0.6 / (0.6 + 0.2 * g), 0.2 * g / (0.6 + 0.2 * g)],
+                [0.6 * g / (0.6 * g + 0.2), 0.2 / (0.6 * g + 0.2)]]
+    assert_allclose(neighbourhood_recall(weights, 1, radius=1.0), expected, rtol=1e-12)
+    # A small radius: each unit remembers only itself.
+    assert_allclose(neighbourhood_recall(weights, 1, radius=0.1), [[1.0, 0.0], [0.0, 1.0]],
+                    atol=1e-15)
+
+
+def test_neighbourhood_recall_clips_and_handles_an_empty_symbol_part():
+    # Unit 1 holds no symbol mass of its own.
+    weights = np.array([[[0.1, 0.5, 0.05], [0.0, 0.3, 0.0]]])
+    # Radius 0.01: the neighbour's weight exp(-5000) underflows to 0, so unit 1 recalls
+    # nothing (0 / 0 -> 0), and unit 0's share 0.5 / 0.1 = 5 is clipped to 1.
+    assert_allclose(neighbourhood_recall(weights, 1, radius=0.01), [[1.0, 0.5], [0.0, 0.0]],
+                    atol=1e-12)
+    # Radius 0.1: unit 1 sees unit 0 faintly (exp(-50)), and shares are ratios, so it
+    # recalls unit 0's mixture: 0.5 / 0.1 clipped to 1, and 0.05 / 0.1 (its own 0.3 counts
+    # for nothing without symbol mass: 0.3 is not divided by 0 but swamped... no: added).
+
+
+def test_neighbourhood_recall_matches_a_direct_sum():
+    rng = np.random.default_rng(3)
+    weights = rng.random((3, 4, 5))
+    n_tasks, radius = 2, 1.5
+    expected = np.zeros((12, 3))
+    for a, b in itertools.product(range(3), range(4)):
+        smooth = sum(math.exp(-((a - r) ** 2 + (b - c) ** 2) / (2 * radius**2)) * weights[r, c]
+                     for r, c in itertools.product(range(3), range(4)))
+        expected[a * 4 + b] = np.minimum(smooth[n_tasks:] / smooth[:n_tasks].sum(), 1.0)
+    assert_allclose(neighbourhood_recall(weights, n_tasks, radius), expected, rtol=1e-12)
+
+
+# -- weighted inputs -----------------------------------------------------------------
+def weighted_scenario(weighted: bool = True) -> socm.Scenario:
+    """T requires A, B and C; robot1 has A and B, robot2 has C."""
+    return scenario("ABCD", {"T": {"A": 0.2, "B": 0.2, "C": 1.0} if weighted else ["A", "B", "C"],
+                             "U": ["D"]},
+                    {"robot1": ["A", "B"], "robot2": ["C"], "robot3": ["D"]})
+
+
+def test_a_weighted_requirement_changes_the_allocation():
+    binary = socm.SOCM(random_state=0).fit(weighted_scenario(False))
+    weighted = socm.SOCM(random_state=0).fit(weighted_scenario(True))
+    # Binary: robot1 has 2 of 3 features, robot2 1 of 3.
+    a = binary.allocate(task="T")
+    assert (a.robot, a.covered, a.missing) == ("robot1", ["A", "B"], ["C"])
+    assert [(r["robot"], r["coverage"]) for r in a.ranking] == [
+        ("robot1", pytest.approx(2 / 3)), ("robot2", pytest.approx(1 / 3)), ("robot3", 0.0)]
+    # Weighted: robot1 (0.2 + 0.2) / 1.4 = 2/7, robot2 1.0 / 1.4 = 5/7.
+    a = weighted.allocate(task="T")
+    assert (a.robot, a.covered, a.missing) == ("robot2", ["C"], ["A", "B"])
+    assert [(r["robot"], r["coverage"]) for r in a.ranking] == [
+        ("robot2", pytest.approx(5 / 7)), ("robot1", pytest.approx(2 / 7)), ("robot3", 0.0)]
+    # A requirements query states its weights, whatever the model learned.
+    for model in (binary, weighted):
+        a = model.allocate(requires=["A", "B", "C"])
+        assert (a.robot, a.coverage) == ("robot1", pytest.approx(2 / 3))
+        a = model.allocate(requires={"A": 0.2, "B": 0.2, "C": 1.0})
+        assert (a.robot, a.coverage) == ("robot2", pytest.approx(5 / 7))
+        assert a.given == {"A": 0.2, "B": 0.2, "C": 1.0}
+
+
+def test_a_weighted_requirement_changes_the_allocation_on_the_cli(tmp_path, capsys):
+    path = tmp_path / "binary.npz"
+    socm.SOCM(random_state=0).fit(weighted_scenario(False)).save(path)
+    runs = {}
+    for requires in ("A,B,C", "A=0.2,B=0.2,C"):
+        assert main(["allocate", str(path), "--requires", requires, "--json"]) == 0
+        out, err = capsys.readouterr()
+        assert err == ""
+        runs[requires] = json.loads(out)
+    assert runs["A,B,C"]["robot"] == "robot1"
+    assert runs["A,B,C"]["coverage"] == pytest.approx(2 / 3)
+    obj = runs["A=0.2,B=0.2,C"]
+    assert (obj["method"], obj["robot"], obj["team"]) == ("associative", "robot2", ["robot2"])
+    assert obj["given"] == {"A": 0.2, "B": 0.2, "C": 1.0}
+    assert obj["coverage"] == pytest.approx(5 / 7)
+    assert [(r["robot"], r["coverage"]) for r in obj["ranking"]] == [
+        ("robot2", pytest.approx(5 / 7)), ("robot1", pytest.approx(2 / 7)), ("robot3", 0.0)]
+    assert (obj["covered"], obj["missing"]) == (["C"], ["A", "B"])
+    # The table shows the weights given.
+    assert main(["allocate", str(path), "--requires", "A=0.2,B=0.2,C"]) == 0
+    out, err = capsys.readouterr()
+    assert err == ""
+    assert "│ given          │ A=0.2, B=0.2, C " in out
+    assert "│ robot          │ robot2 " in out
+    assert "│ coverage       │ 0.7143 (best-ranked robot) " in out
