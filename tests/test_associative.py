@@ -231,9 +231,10 @@ def test_neighbourhood_recall_clips_and_handles_an_empty_symbol_part():
     # nothing (0 / 0 -> 0), and unit 0's share 0.5 / 0.1 = 5 is clipped to 1.
     assert_allclose(neighbourhood_recall(weights, 1, radius=0.01), [[1.0, 0.5], [0.0, 0.0]],
                     atol=1e-12)
-    # Radius 0.1: unit 1 sees unit 0 faintly (exp(-50)), and shares are ratios, so it
-    # recalls unit 0's mixture: 0.5 / 0.1 clipped to 1, and 0.05 / 0.1 (its own 0.3 counts
-    # for nothing without symbol mass: 0.3 is not divided by 0 but swamped... no: added).
+    # Radius 0.1: unit 1 sees unit 0 faintly (g = exp(-50)) and shares are ratios:
+    # (0.5 g + 0.3) / (0.1 g) is clipped to 1, and 0.05 g / (0.1 g) = 0.5.
+    assert_allclose(neighbourhood_recall(weights, 1, radius=0.1), [[1.0, 0.5], [1.0, 0.5]],
+                    atol=1e-12)
 
 
 def test_neighbourhood_recall_matches_a_direct_sum():

@@ -191,9 +191,11 @@ def test_normalize_rows_gives_unit_rows(X):
     assert_array_equal(out[~nonzero], 0.0)
     # Same direction: signs are kept (an entry tiny next to the others may become 0).
     assert np.all((np.sign(out) == np.sign(X)) | (out == 0))
-    # Scale-free: the largest entry of a row keeps its place.
-    assert_array_equal(np.argmax(np.abs(out[nonzero]), axis=1),
-                       np.argmax(np.abs(X[nonzero]), axis=1))
+    # Scale-free: the largest entry of a row stays a largest one (entries an ulp
+    # apart may round to the same value).
+    rows = np.flatnonzero(nonzero)
+    peak = np.argmax(np.abs(X[rows]), axis=1)
+    assert_array_equal(np.abs(out[rows, peak]), np.abs(out[rows]).max(axis=1))
 
 
 def test_weighted_requirements_give_weighted_attribute_code():

@@ -8,7 +8,7 @@ domain holds their best-matching unit.
 """
 
 from .allocation import Allocation, BatchAllocation
-from .dispatch import Dispatch, dispatch
+from .dispatch import Dispatch
 from .ensemble import Ensemble, EnsembleAllocation
 from .errors import InputError, ModelFileError, ScenarioError
 from .model import SOCM
@@ -32,7 +32,6 @@ __all__ = [
     "ScenarioWarning",
     "SelfOrganizingMap",
     "Task",
-    "dispatch",
     "lattice_shape",
     "load_scenario",
 ]

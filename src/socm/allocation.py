@@ -119,7 +119,8 @@ class Allocation:
         ``{"task": id}``, ``{"symbol": id}`` or ``{"requires": {feature: weight}}``.
     robot : str or None
         The robot sent (the team's lead under ``coalition``); ``None`` when the
-        ``refuse`` policy sends nobody.
+        ``refuse`` policy sends nobody, or when no robot has any of the
+        requirements under ``coalition``.
     bmu : (int, int)
         Row and column of the query's best-matching unit.
     nearest_task : str

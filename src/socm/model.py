@@ -283,21 +283,26 @@ class SOCM:
     def _apply_policy(self, policy: str, order: np.ndarray, requirements: dict[str, float],
                       missing: list[str], max_team: int
                       ) -> tuple[list[str], list[str], list[str]]:
-        """The team sent, the requirements it lacks, and those no robot has."""
+        """The team sent, the requirements it lacks, and those no robot has (lists of
+        features in the order of ``requirements``, as ``missing`` is)."""
         scn = self.scenario_
         names = scn.feature_names
         weights = attribute_code(scn, requirements)
         required = weights > 0
         capable = self._capabilities > 0
-        nobody = [names[f] for f in np.flatnonzero(required & ~capable.any(axis=0))]
+
+        def in_order(features) -> list[str]:
+            chosen = {names[f] for f in features}
+            return [f for f in requirements if f in chosen]
+
+        nobody = in_order(np.flatnonzero(required & ~capable.any(axis=0)))
         best = scn.robots[int(order[0])].name
         if not missing or policy == "allocate":
             return [best], missing, nobody
         if policy == "refuse":
             return [], list(requirements), nobody
         team = smallest_team(weights, capable, order, max_team)
-        return ([scn.robots[r].name for r in team.members], [names[f] for f in team.uncovered],
-                nobody)
+        return [scn.robots[r].name for r in team.members], in_order(team.uncovered), nobody
 
     def allocate_many(self, requires=None, task: Sequence[str] | None = None,
                       symbol: Sequence[str] | None = None,
