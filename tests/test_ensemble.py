@@ -169,3 +169,29 @@ def test_unreachable_scheduler_is_one_clear_error():
     pytest.importorskip("distributed")
     with pytest.raises(InputError, match="cannot reach the Dask scheduler at tcp://127.0.0.1:9"):
         Ensemble(2, scheduler="tcp://127.0.0.1:9").fit("paper")
+
+
+def test_cli_ensemble_train_allocate_show(tmp_path, capsys):
+    import json
+
+    from socm.cli import main
+
+    model = tmp_path / "ens.npz"
+    assert main(["train", "paper", "-o", str(model), "--ensemble", "8", "--seed", "3"]) == 0
+    assert "8 of 8 trained" in capsys.readouterr().out
+    assert main(["allocate", str(model), "--task", "Door", "--json"]) == 0
+    obj = json.loads(capsys.readouterr().out)
+    assert (obj["robot"], obj["confidence"], obj["alternatives"], obj["maps"]) == (
+        "Robot #2", 1.0, [], 8)
+    expected = Ensemble(8, random_state=3).fit("paper").allocate(task="Door").to_dict()
+    assert obj == expected
+    assert main(["show", str(model), "-o", str(tmp_path / "e.png"), "--task", "Door"]) == 0
+    assert (tmp_path / "e.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    capsys.readouterr()
+    assert main(["train", "paper", "-o", str(tmp_path / "x.npz"), "--keep", "3"]) == 2
+    assert capsys.readouterr().err.strip() == (
+        "socm: error: --bootstrap, --keep and --scheduler go with --ensemble K")
+    assert main(["train", "paper", "-o", str(tmp_path / "x.npz"), "--ensemble", "2",
+                 "--keep", "3"]) == 2
+    assert capsys.readouterr().err.strip() == "socm: error: --keep 3 is more than --ensemble 2"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["e.png", "ens.npz"]

@@ -338,11 +338,14 @@ def allocate_cmd(
 ) -> None:
     """Allocate a task, a bare symbol or a list of requirements to a robot (or a team)."""
     query = _query(task, symbol, requires)
-    model = SOCM.load(model_file)
-    a = model.allocate(**query, method=method.value, policy=policy.value, max_team=max_team)
+    model = SOCM.load(model_file)  # a single map, or an ensemble that votes
+    result = model.allocate(**query, method=method.value, policy=policy.value,
+                            max_team=max_team)
     if as_json:
-        sys.stdout.write(json.dumps(a.to_dict()) + "\n")
+        sys.stdout.write(json.dumps(result.to_dict()) + "\n")
         return
+    consensus = getattr(result, "confidence", None)
+    a = result if consensus is None else result.allocation
     table = Table(title=f"allocation of {next(iter(query))} "
                         f"{', '.join(a.requirements) if requires else next(iter(query.values()))}")
     table.add_column("")
@@ -360,6 +363,9 @@ def allocate_cmd(
             ("uncovered", ", ".join(a.uncovered) or "-")]
     if a.nobody_has:
         rows.append(("nobody has", ", ".join(a.nobody_has)))
+    if consensus is not None:
+        rows.insert(1, ("consensus", f"{consensus:.0%} of {result.maps} maps" + "".join(
+            f"; {alt['robot'] or 'nobody'} {alt['share']:.0%}" for alt in result.alternatives)))
     rows.append(("ranking", ", ".join(f"{r['robot']} (coverage {r['coverage']:.3f}, distance "
                                       f"{r['distance']:.3f})" for r in a.ranking)))
     for key, value in rows:
@@ -386,7 +392,10 @@ def show_cmd(
     given = any(v is not None for v in (task, symbol, requires))
     query = _query(task, symbol, requires) if given else None
     model = SOCM.load(model_file)
-    bmu, title = None, f"{model.scenario_.name}: contextual map and robot domains"
+    title = f"{model.scenario_.name}: contextual map and robot domains"
+    if hasattr(model, "members_"):  # an ensemble: draw its first map
+        model, title = model.members_[0], f"{title} (map 1 of {len(model.members_)})"
+    bmu = None
     if query is not None:
         a = model.allocate(**query, method=method.value)
         bmu, title = a.bmu, f"{title}\nquery BMU {a.bmu} -> {a.robot} ({a.method})"
