@@ -17,26 +17,16 @@ import argparse
 import math
 import subprocess
 import sys
-import time
 
 import numpy as np
 
 from socm import SOCM, load_scenario
 from socm.encoding import task_inputs
 from socm.som import tau1
+from socm.timing import median_seconds
 
 PAPER_TRAIN_S = 21.204
 PAPER_ALLOC_S = 0.009
-
-
-def median_seconds(fn, repeat: int) -> float:
-    fn()  # warm-up
-    times = []
-    for _ in range(repeat):
-        start = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - start)
-    return float(np.median(times))
 
 
 def minisom_online(X: np.ndarray, seed: int, iterations: int = 2000):
@@ -68,12 +58,13 @@ def main() -> None:
     scenario = load_scenario("paper")
     X = task_inputs(scenario)
     seeds = iter(range(10**9))
-    ours = median_seconds(lambda: SOCM(random_state=next(seeds)).fit(scenario), args.repeat)
+    ours = median_seconds(lambda: SOCM(random_state=next(seeds)).fit(scenario), args.repeat,
+                          warmup=True)
     print(f"train paper config (SOCM.fit, 8x8, N=2000): median {ours * 1e3:.3f} ms "
           f"(target <= 1.5 ms; paper {PAPER_TRAIN_S} s, {PAPER_TRAIN_S / ours:,.0f}x)")
     try:
         theirs = median_seconds(lambda: minisom_online(X, next(seeds)),
-                                max(5, args.repeat // 10))
+                                max(5, args.repeat // 10), warmup=True)
     except ImportError:
         print("MiniSom is not installed (pip install MiniSom==2.3.6): ratio skipped")
     else:
@@ -87,11 +78,11 @@ def main() -> None:
     rng = np.random.default_rng(0)
     R = (rng.random((args.rows, len(scenario.features))) < 0.4).astype(np.float64)
     R[R.sum(axis=1) == 0, 0] = 1.0
-    batch = median_seconds(lambda: model.allocate_many(requires=R), 5)
+    batch = median_seconds(lambda: model.allocate_many(requires=R), 5, warmup=True)
     rate = args.rows / batch
     print(f"allocate_many, {args.rows:,} requirement rows: median {batch:.3f} s = "
           f"{rate / 1e6:.2f} M allocations/s (target >= 5 M/s)")
-    single = median_seconds(lambda: model.allocate(task="Door"), args.repeat * 10)
+    single = median_seconds(lambda: model.allocate(task="Door"), args.repeat * 10, warmup=True)
     print(f"allocate(task='Door'): median {single * 1e6:.1f} us "
           f"(paper {PAPER_ALLOC_S} s, {PAPER_ALLOC_S / single:,.0f}x)")
 

@@ -197,12 +197,6 @@ def test_parameters_and_check_estimator_with_batch():
 
 
 # -- the model, its file and the command line ----------------------------------------------
-@pytest.fixture
-def cwd(tmp_path, monkeypatch):
-    monkeypatch.chdir(tmp_path)
-    return tmp_path
-
-
 def test_socm_batch_model_saves_and_loads(cwd):
     model = SOCM(iterations=20, random_state=1, algorithm="batch").fit("paper")
     assert model.map_.algorithm == "batch"

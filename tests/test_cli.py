@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from cli_helpers import error_line, listing, run
 
 from socm import SOCM, ScenarioWarning, load_scenario
 from socm.cli import main
@@ -34,14 +35,6 @@ ALLOCATION_KEYS = ["robot", "bmu", "nearest_task", "distance", "covered", "missi
 
 
 # -- helpers --------------------------------------------------------------------------
-@pytest.fixture
-def cwd(tmp_path, monkeypatch) -> Path:
-    """An empty working directory."""
-    monkeypatch.chdir(tmp_path)
-    monkeypatch.delenv("SOCM_DEBUG", raising=False)
-    return tmp_path
-
-
 @pytest.fixture(scope="module")
 def model_file(tmp_path_factory) -> Path:
     """A model trained by the CLI on the paper scenario, seed 0 (outside ``cwd``)."""
@@ -53,26 +46,6 @@ def model_file(tmp_path_factory) -> Path:
 @pytest.fixture(scope="module")
 def library_model(model_file) -> SOCM:
     return SOCM.load(model_file)
-
-
-def run(capsys, *args: str) -> tuple[int, str, str]:
-    code = main(list(args))
-    out, err = capsys.readouterr()
-    return code, out, err
-
-
-def error_line(err: str) -> str:
-    """The one line of an error on stderr."""
-    assert "Traceback" not in err
-    line = err.strip()
-    assert line
-    assert "\n" not in line, err
-    return line
-
-
-def listing(path: Path) -> list[str]:
-    """Every entry, hidden ones too (temporary files start with '.')."""
-    return sorted(os.listdir(path))
 
 
 def paper_data() -> dict:

@@ -13,12 +13,12 @@ from fractions import Fraction
 from pathlib import Path
 
 import pytest
+from cli_helpers import run
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import socm
 from socm import SOCM, InputError, Scenario, ScenarioError, load_scenario
-from socm.cli import main
 from socm.dispatch import Dispatch, dispatch, load_tasks, validate_tasks
 from socm.encoding import attribute_code, capability_matrix
 from socm.generate import generate_scenario
@@ -63,19 +63,6 @@ def model_files(tmp_path_factory, trio, paper) -> dict[str, Path]:
     trio.save(paths["trio"])
     paper.save(paths["paper"])
     return paths
-
-
-@pytest.fixture
-def cwd(tmp_path, monkeypatch) -> Path:
-    monkeypatch.chdir(tmp_path)
-    monkeypatch.delenv("SOCM_DEBUG", raising=False)
-    return tmp_path
-
-
-def run(capsys, *args: str) -> tuple[int, str, str]:
-    code = main(list(args))
-    out, err = capsys.readouterr()
-    return code, out, err
 
 
 # -- known answers ----------------------------------------------------------------------

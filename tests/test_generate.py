@@ -7,44 +7,17 @@ tests use one seed and a tolerance of several standard deviations.
 from __future__ import annotations
 
 import json
-import os
 import re
 from pathlib import Path
 
 import numpy as np
 import pytest
+from cli_helpers import error_line, listing, run
 
 from socm import InputError, load_scenario
 from socm.cli import main
 from socm.encoding import capability_matrix, requirement_matrix
 from socm.generate import generate_matrices, generate_scenario, random_requirements
-
-
-@pytest.fixture
-def cwd(tmp_path, monkeypatch) -> Path:
-    """An empty working directory."""
-    monkeypatch.chdir(tmp_path)
-    monkeypatch.delenv("SOCM_DEBUG", raising=False)
-    return tmp_path
-
-
-def run(capsys, *args: str) -> tuple[int, str, str]:
-    code = main(list(args))
-    out, err = capsys.readouterr()
-    return code, out, err
-
-
-def error_line(err: str) -> str:
-    assert "Traceback" not in err
-    line = err.strip()
-    assert line
-    assert "\n" not in line, err
-    return line
-
-
-def listing(path: Path) -> list[str]:
-    """Every entry, hidden ones too (temporary files start with '.')."""
-    return sorted(os.listdir(path))
 
 
 def pairwise_disagreement(C: np.ndarray) -> float:

@@ -10,10 +10,10 @@ import re
 
 import numpy as np
 import pytest
+from cli_helpers import run
 
 import socm
 from socm import teams
-from socm.cli import main
 from socm.teams import Team, smallest_team
 
 # Tables I and II of the paper, for the tasks used here.
@@ -256,12 +256,6 @@ def test_smallest_team_rejects_max_size_0():
 
 
 # -- the command line ----------------------------------------------------------------
-def run(capsys, *args: str) -> tuple[int, str, str]:
-    code = main([str(a) for a in args])
-    out, err = capsys.readouterr()
-    return code, out, err
-
-
 def allocate_json(capsys, model_file, *args: str) -> dict:
     code, out, err = run(capsys, "allocate", model_file, *args, "--json")
     assert (code, err) == (0, "")

@@ -35,6 +35,7 @@ from . import baselines
 from .encoding import capability_matrix, requirement_matrix
 from .generate import generate_scenario, random_requirements
 from .model import SOCM
+from .timing import median_seconds
 
 __all__ = ["FULL", "KINDS", "METHODS", "QUICK", "BenchPlan", "batch_gap", "chosen_coverage",
            "evaluate", "in_best", "plan_cases", "run_bench", "scaling", "stability"]
@@ -169,15 +170,6 @@ def batch_gap(total: float, optimum: float) -> float:
     return (optimum - total) / optimum if optimum > 0 else 0.0
 
 
-def _median_time(fn: Callable[[], object], repeat: int = 3) -> float:
-    times = []
-    for _ in range(repeat):
-        start = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - start)
-    return float(np.median(times))
-
-
 def _evaluate_ensembles(scn, Q, ids, maps: int, seeds: int, covs, best, able, runs: _Runs,
                         index: int) -> None:
     """The consensus of ``maps`` maps (associative method), one ensemble per seed."""
@@ -190,7 +182,7 @@ def _evaluate_ensembles(scn, Q, ids, maps: int, seeds: int, covs, best, able, ru
         chosen = {"learned": ens.allocate_many(task=ids)[0],
                   "symbol_only": ens.allocate_many(symbol=ids)[0],
                   "novel": ens.allocate_many(requires=Q)[0]}
-        alloc = _median_time(lambda e=ens: e.allocate_many(requires=Q), repeat=1)
+        alloc = median_seconds(lambda e=ens: e.allocate_many(requires=Q), repeat=1)
         _single_query_metrics(runs, "ensemble", chosen, covs, best, able)
         _batch_metrics(runs, "ensemble", None, covs["learned"], 0.0)
         runs.add("ensemble", "train_seconds", train_seconds)
@@ -224,10 +216,10 @@ def _evaluate_scenario(scn, Q: np.ndarray, seeds: int, runs: _Runs, index: int,
         single["symbol_only"] = None
         fixed[method] = (single, getattr(baselines, method)(covs["learned"]))
     times = {
-        "direct": _median_time(lambda: baselines.cosine(Q, C).argmax(axis=1)),
-        "oracle": _median_time(lambda: baselines.coverage(Q, C).argmax(axis=1)),
-        "greedy": _median_time(lambda: baselines.greedy(baselines.coverage(R, C))),
-        "hungarian": _median_time(lambda: baselines.hungarian(baselines.coverage(R, C))),
+        "direct": median_seconds(lambda: baselines.cosine(Q, C).argmax(axis=1)),
+        "oracle": median_seconds(lambda: baselines.coverage(Q, C).argmax(axis=1)),
+        "greedy": median_seconds(lambda: baselines.greedy(baselines.coverage(R, C))),
+        "hungarian": median_seconds(lambda: baselines.hungarian(baselines.coverage(R, C))),
     }
     per_query = {"direct": len(Q), "oracle": len(Q), "greedy": len(R), "hungarian": len(R)}
 
@@ -239,7 +231,7 @@ def _evaluate_scenario(scn, Q: np.ndarray, seeds: int, runs: _Runs, index: int,
             chosen = {"learned": model.allocate_many(task=ids, method=method).robot,
                       "symbol_only": model.allocate_many(symbol=ids, method=method).robot,
                       "novel": model.allocate_many(requires=Q, method=method).robot}
-            alloc = _median_time(lambda m=model, k=method: m.allocate_many(requires=Q, method=k))
+            alloc = median_seconds(lambda m=model, k=method: m.allocate_many(requires=Q, method=k))
             batch = baselines.sequential(model.rank_many(task=ids, method=method))
             _single_query_metrics(runs, name, chosen, covs, best, able)
             _batch_metrics(runs, name, batch, covs["learned"], optimum)
@@ -355,8 +347,8 @@ def scaling(plan: BenchPlan, progress: Callable[[int, int], None] | None = None)
             scn = generate_scenario(tasks, features, 10, seed=v)
             Q = random_requirements(10_000, features, seed=v)
             model = SOCM(random_state=0).fit(scn)
-            train = _median_time(lambda s=scn: SOCM(random_state=0).fit(s))
-            alloc = _median_time(lambda m=model, q=Q: m.allocate_many(requires=q)) / len(Q)
+            train = median_seconds(lambda s=scn: SOCM(random_state=0).fit(s))
+            alloc = median_seconds(lambda m=model, q=Q: m.allocate_many(requires=q)) / len(Q)
             out[axis].append({axis: v, "lattice": list(model.lattice_shape),
                               "train_seconds": train, "allocate_seconds": alloc})
             tick()
@@ -369,7 +361,7 @@ def scaling(plan: BenchPlan, progress: Callable[[int, int], None] | None = None)
             start = time.perf_counter()
             som.fit(X)
             train = time.perf_counter() - start
-            bmus = _median_time(lambda s=som, x=X: s.predict(x), repeat=3)
+            bmus = median_seconds(lambda s=som, x=X: s.predict(x), repeat=3)
             row = {"inputs": n, "dim": d, "lattice": side, "train_seconds": train,
                    "bmu_seconds": bmus, "qe": float(som.quantization_error(X))}
             if have_minisom and n <= plan.minisom_max_inputs:
@@ -377,7 +369,7 @@ def scaling(plan: BenchPlan, progress: Callable[[int, int], None] | None = None)
                 ms = _minisom_online(X, side, side, plan.scaling_iterations, 0)
                 row["minisom_train_seconds"] = time.perf_counter() - start
                 # MiniSom's own vectorised path to all BMUs (as in its quantization()).
-                row["minisom_bmu_seconds"] = _median_time(
+                row["minisom_bmu_seconds"] = median_seconds(
                     lambda m=ms, x=X: np.argmin(m._distance_from_weights(x), axis=1), 1)
                 row["minisom_qe"] = float(ms.quantization_error(X))
                 row["train_ratio"] = row["minisom_train_seconds"] / train

@@ -21,6 +21,7 @@ from .encoding import task_inputs
 from .model import SOCM
 from .outputs import staged_directory
 from .scenario import load_scenario
+from .timing import median_seconds
 
 __all__ = ["PAPER", "PAPER_TESTS", "Reproduction", "run_reproduction", "write_reproduction"]
 
@@ -82,15 +83,6 @@ class Reproduction:
         return out
 
 
-def _median_seconds(fn: Callable[[], object], repeat: int) -> float:
-    times = []
-    for _ in range(repeat):
-        start = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - start)
-    return float(np.median(times))
-
-
 def _first_iteration_bmus(model: SOCM) -> np.ndarray:
     """Feature map after one learning iteration (Fig. 2a), from the same draws."""
     som = model.map_
@@ -125,7 +117,7 @@ def run_reproduction(seed: int = 0, seeds: int = 100, domains: str = "unit",
             "distance": a.distance,
             "feasible": a.feasible,
             "missing": a.missing,
-            "allocation_seconds": _median_seconds(
+            "allocation_seconds": median_seconds(
                 lambda q=query: model.allocate(**q, method="domain"), 200),
             "paper_robot": paper_robot,
             "paper_nearest_task": paper_task,
