@@ -50,10 +50,9 @@ from .encoding import attribute_code, capability_matrix, task_index
 from .errors import InputError, ScenarioError, suggest
 from .model import SOCM
 from .scenario import (
-    FeatureSet,
     Name,
+    Requirements,
     Scenario,
-    as_weights,
     first_problem,
     load_scenario,
     read_data,
@@ -74,7 +73,7 @@ class _Query(BaseModel):
 
     task: Name | None = None
     symbol: Name | None = None
-    requires: FeatureSet | None = None
+    requires: Requirements | None = None
     _bare: bool = PrivateAttr(default=False)  # written as a bare task id
 
     @model_validator(mode="wrap")
@@ -97,14 +96,6 @@ class _Query(BaseModel):
             raise ValueError("must be a list of feature names or a mapping feature -> weight"
                              if info.field_name == "requires" else "must be a task id")
         return value
-
-    @field_validator("requires", mode="after")
-    @classmethod
-    def _weights(cls, value):
-        weights = as_weights(value)
-        if not weights:
-            raise ValueError("must name at least one feature")
-        return weights
 
     @model_validator(mode="after")
     def _one_kind(self) -> _Query:

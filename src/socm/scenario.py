@@ -25,6 +25,7 @@ from typing import Annotated, Any, Literal
 
 import yaml
 from pydantic import (
+    AfterValidator,
     BaseModel,
     ConfigDict,
     Discriminator,
@@ -81,6 +82,17 @@ def as_weights(value: list[str] | dict[str, float]) -> dict[str, float]:
     return dict.fromkeys(value, 1.0)
 
 
+def _required(value: list[str] | dict[str, float]) -> dict[str, float]:
+    weights = as_weights(value)
+    if not weights:
+        raise ValueError("must name at least one feature")
+    return weights
+
+
+#: What a task requires: a non-empty feature set, as a mapping name -> weight.
+Requirements = Annotated[FeatureSet, AfterValidator(_required)]
+
+
 class _Model(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
@@ -97,15 +109,7 @@ class Task(_Model):
 
     id: Name
     name: Name | None = None
-    requires: FeatureSet
-
-    @field_validator("requires", mode="after")
-    @classmethod
-    def _weights(cls, value):
-        weights = as_weights(value)
-        if not weights:
-            raise ValueError("must name at least one feature")
-        return weights
+    requires: Requirements
 
     @property
     def title(self) -> str:
