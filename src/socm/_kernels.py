@@ -262,3 +262,82 @@ def mean_distance_to(X, W, bmu):
             s += t * t
         total += math.sqrt(s)
     return total / X.shape[0]
+
+
+@njit(cache=True, nogil=True)
+def _round(x, decimals):
+    return np.round(x, decimals)
+
+
+@njit(cache=True, nogil=True)
+def _associative_rows(S, at, recall, bmu, dist, C, threshold, decimals, out, start, stop):
+    """Rows ``start..stop-1`` of :func:`associative_top` (scratch arrays per call)."""
+    n_robots, n_features = C.shape
+    key = np.empty(n_robots)
+    alive = np.empty(n_robots, dtype=np.bool_)
+    rec = np.empty(n_features)
+    for i in range(start, stop):
+        b, a = bmu[i], at[i]
+        total = 0.0
+        for f in range(n_features):
+            total += S[i, f]
+            v = recall[a, f]
+            rec[f] = min(v, 1.0) if S[i, f] <= 0 and v >= threshold else 0.0
+        rec_total = 0.0
+        for f in range(n_features):
+            rec_total += rec[f]
+        alive[:] = True
+        for stage in range(4):
+            for r in range(n_robots):
+                if not alive[r]:
+                    continue
+                if stage == 3:
+                    key[r] = dist[b, r]
+                    continue
+                s = 0.0
+                for f in range(n_features):
+                    w = S[i, f] if stage == 0 else rec[f] if stage == 1 else 0.0
+                    if stage == 2:  # capability beyond the stated and recalled requirements
+                        if S[i, f] <= 0 and rec[f] <= 0:
+                            s += C[r, f]
+                    else:
+                        s += w * C[r, f]
+                if stage == 0:
+                    key[r] = _round(-(s / total) if total > 0 else 0.0, decimals)
+                elif stage == 1:
+                    key[r] = _round(-(s / rec_total) if rec_total > 0 else 0.0, decimals)
+                else:
+                    key[r] = _round(s, decimals)
+            best = np.inf
+            for r in range(n_robots):
+                if alive[r] and key[r] < best:
+                    best = key[r]
+            count = 0
+            for r in range(n_robots):
+                alive[r] = alive[r] and key[r] == best
+                count += alive[r]
+            if count == 1:
+                break
+        for r in range(n_robots):
+            if alive[r]:
+                out[i] = r
+                break
+
+
+@njit(cache=True, nogil=True, parallel=True)
+def associative_top(S, at, recall, bmu, dist, C, threshold, decimals):
+    """The associative method's robot for each query (see ``socm.allocation``).
+
+    Keys, smallest first, each only where the ones before tie: minus the
+    weighted coverage of the stated requirements ``S``; minus the coverage of
+    the recalled ones (features ``S`` leaves out whose share ``recall[at]``
+    reaches ``threshold``); the capability of robots ``C`` beyond both; the
+    map distance ``dist[bmu]``. Keys are rounded to ``decimals``; full ties go
+    to the lowest robot index.
+    """
+    n = S.shape[0]
+    out = np.empty(n, dtype=np.int64)
+    for blk in prange((n + _BLOCK - 1) // _BLOCK):
+        _associative_rows(S, at, recall, bmu, dist, C, threshold, decimals, out,
+                          blk * _BLOCK, min(n, (blk + 1) * _BLOCK))
+    return out

@@ -34,14 +34,13 @@ __all__ = [
     "rank_associative",
     "recalled_requirements",
     "split_coverage",
-    "top_associative",
 ]
 
 METHODS = ("associative", "domain")
 POLICIES = ("allocate", "refuse", "coalition")
 #: Neighbourhood share above which a requirement the query left out is recalled.
 RECALL_THRESHOLD = 0.5
-_DECIMALS = 12  # coverage keys are compared after rounding: float noise is not a preference
+DECIMALS = 12  # coverage keys are compared after rounding: float noise is not a preference
 
 
 def split_coverage(requirements: dict[str, float], capabilities: dict[str, float]
@@ -76,37 +75,8 @@ def rank_associative(stated_cov: np.ndarray, recalled_cov: np.ndarray, spare: np
     descending), then spare capability (ascending: the closest fit first, which
     leaves versatile robots free), then map distance (ascending); full ties
     keep robot order."""
-    keys = [np.round(k, _DECIMALS) for k in (-stated_cov, -recalled_cov, spare)]
+    keys = [np.round(k, DECIMALS) for k in (-stated_cov, -recalled_cov, spare)]
     return np.lexsort((distance, *keys[::-1]), axis=-1)
-
-
-def top_associative(keys) -> np.ndarray:
-    """The first robot of :func:`rank_associative`, each key computed only where needed.
-
-    ``keys`` are callables ``key(rows) -> (len(rows), robots)`` array, smaller
-    is better, in order of precedence; the first is called with ``rows=None``
-    (all queries), each later one only for the queries still tied.
-    """
-    rows = None
-    choice = None
-    tied_rows = None
-    for key in keys:
-        if choice is None:
-            k = key(None)
-            rows = np.arange(len(k))
-            allowed = np.ones(k.shape, dtype=bool)
-            choice = np.zeros(len(k), dtype=np.int64)
-            tied_rows, tied_allowed = rows, allowed
-        else:
-            k = key(tied_rows)
-        k = np.where(tied_allowed, np.round(k, _DECIMALS), np.inf)
-        best = k == k.min(axis=1, keepdims=True)
-        choice[tied_rows] = np.argmax(best, axis=1)
-        still = best.sum(axis=1) > 1
-        tied_rows, tied_allowed = tied_rows[still], best[still]
-        if not tied_rows.size:
-            break
-    return choice
 
 
 @dataclass(frozen=True)

@@ -10,8 +10,10 @@ import numpy as np
 
 from . import _kernels
 from .allocation import (
+    DECIMALS,
     METHODS,
     POLICIES,
+    RECALL_THRESHOLD,
     Allocation,
     BatchAllocation,
     coverage_of,
@@ -19,7 +21,6 @@ from .allocation import (
     rank_associative,
     recalled_requirements,
     split_coverage,
-    top_associative,
 )
 from .contextual import DomainMode, contextual_labels, neighbourhood_recall, robot_domains
 from .encoding import (
@@ -322,17 +323,12 @@ class SOCM:
         if method == "domain":
             return BatchAllocation(robot=self.domains_[bmu], bmu=bmu)
 
-        C = self._capabilities
-
-        def recalled(rows):
-            return self._recalled(kind, bmu[rows], stated[rows], None if idx is None else idx[rows])
-
-        robot = top_associative([
-            lambda rows: -coverage_of(stated, C),
-            lambda rows: -coverage_of(recalled(rows), C),
-            lambda rows: excess(stated[rows] + recalled(rows), C),
-            lambda rows: self._robot_distances[bmu[rows]],
-        ])
+        # Symbols recall their learned task's requirements whole; others, the map's.
+        at, recall, threshold = ((idx, self._requirements, 0.0) if kind == "symbol"
+                                 else (bmu, self._recall, RECALL_THRESHOLD))
+        robot = _kernels.associative_top(np.ascontiguousarray(stated), at, recall, bmu,
+                                         self._robot_distances, self._capabilities, threshold,
+                                         DECIMALS)
         return BatchAllocation(robot=robot, bmu=bmu)
 
     def rank_many(self, requires=None, task: Sequence[str] | None = None,
