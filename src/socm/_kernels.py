@@ -157,18 +157,24 @@ def _best_units_rows(Q, wT, wsq, normalize, out, start, stop, acc):
     dim = Q.shape[1]
     for i in range(start, stop):
         scale = 1.0
-        if normalize:  # by the largest entry first, so tiny weights cannot underflow
-            peak = 0.0
-            for k in range(dim):
-                peak = max(peak, abs(Q[i, k]))
-            if peak == 0.0:
-                out[i] = -1
-                continue
+        if normalize:
             norm = 0.0
             for k in range(dim):
-                t = Q[i, k] / peak
-                norm += t * t
-            scale = 1.0 / (peak * math.sqrt(norm))
+                norm += Q[i, k] * Q[i, k]
+            if not 1e-290 < norm < 1e290:  # zero, or under/overflow: scale by the peak first
+                peak = 0.0
+                for k in range(dim):
+                    peak = max(peak, abs(Q[i, k]))
+                if peak == 0.0:
+                    out[i] = -1
+                    continue
+                norm = 0.0
+                for k in range(dim):
+                    t = Q[i, k] / peak
+                    norm += t * t
+                scale = 1.0 / (peak * math.sqrt(norm))
+            else:
+                scale = 1.0 / math.sqrt(norm)
         acc[:] = wsq
         for k in range(dim):
             qk = -2.0 * scale * Q[i, k]

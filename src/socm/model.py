@@ -376,7 +376,8 @@ class SOCM:
         if R.ndim != 2 or R.shape[1] != n_features:
             raise InputError(f"requires must have shape (n, {n_features}) (one column per "
                              f"feature), got {R.shape}")
-        if R.size and not (np.isfinite(R).all() and R.min() >= 0 and R.max() <= 1):
+        # min and max carry a NaN through, and an infinity is out of range: two passes.
+        if R.size and not (R.min() >= 0 and R.max() <= 1):
             raise InputError("requires weights must be finite and in [0, 1]")
         return R
 
