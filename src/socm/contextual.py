@@ -65,7 +65,9 @@ def neighbourhood_recall(weights: np.ndarray, n_tasks: int, radius: float = 1.0)
     rows, cols, _ = weights.shape
     gauss = [np.exp(-np.subtract.outer(np.arange(n), np.arange(n)) ** 2 / (2 * radius**2))
              for n in (rows, cols)]
-    smooth = np.einsum("ar,bc,rcd->abd", gauss[0], gauss[1], weights).reshape(rows * cols, -1)
+    # The Gaussian is separable: smooth along rows, then along columns.
+    along_rows = (gauss[0] @ weights.reshape(rows, -1)).reshape(weights.shape)
+    smooth = np.matmul(gauss[1], along_rows).reshape(rows * cols, -1)
     symbol = smooth[:, :n_tasks].sum(axis=1, keepdims=True)
     share = np.divide(smooth[:, n_tasks:], symbol, out=np.zeros_like(smooth[:, n_tasks:]),
                       where=symbol > 0)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import copy
 from collections.abc import Callable, Iterable, Mapping, Sequence
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
@@ -150,8 +151,13 @@ class SOCM:
             W, robot_inputs(self.scenario_), self.labels_, self.task_bmus_, self.domains)
         self._requirements = requirement_matrix(self.scenario_)
         self._capabilities = capability_matrix(self.scenario_)
-        self._recall = neighbourhood_recall(self.map_.weights_, len(self.scenario_.tasks))
+        self.__dict__.pop("_recall", None)  # recomputed on first use, from these weights
         return self
+
+    @cached_property
+    def _recall(self) -> np.ndarray:
+        """Each unit's neighbourhood share of every feature (associative recall)."""
+        return neighbourhood_recall(self.map_.weights_, len(self.scenario_.tasks))
 
     def with_domains(self, mode: DomainMode) -> SOCM:
         """A copy of this fitted model with its domains rebuilt in another mode."""
