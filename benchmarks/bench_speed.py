@@ -7,6 +7,7 @@ Prints, each as a median over repeated runs after one warm-up:
   the default QE recording), and MiniSom 2.3.6's online training with the same
   schedules on the same inputs, and their ratio;
 - the first training in a fresh process (import + compiled-code cache load);
+- an ensemble of 32 maps (threads share the work: the compiled loop releases the GIL);
 - allocations per second through ``allocate_many`` on 5,000,000 requirement
   rows (a NumPy array), and the single ``allocate`` call.
 """
@@ -20,7 +21,7 @@ import sys
 
 import numpy as np
 
-from socm import SOCM, load_scenario
+from socm import SOCM, Ensemble, load_scenario
 from socm.encoding import task_inputs
 from socm.som import tau1
 from socm.timing import median_seconds
@@ -73,6 +74,11 @@ def main() -> None:
     fresh = [fresh_process_first_fit() for _ in range(3)]
     print(f"fresh process, import + first fit (compiled code from cache): median "
           f"{np.median(fresh):.3f} s")
+
+    ens = median_seconds(lambda: Ensemble(32, random_state=next(seeds)).fit(scenario),
+                         max(5, args.repeat // 10), warmup=True)
+    print(f"Ensemble of 32 paper-configuration maps on 2 threads: median {ens * 1e3:.1f} ms "
+          f"(target < 100 ms; {32 * ours * 1e3:.1f} ms for 32 single fits back to back)")
 
     model = SOCM(random_state=0).fit(scenario)
     rng = np.random.default_rng(0)

@@ -44,6 +44,8 @@ METHODS = ("socm", "socm_domain", "ensemble", "direct", "oracle", "greedy", "hun
 #: The SOCM rows: its default (associative) method and the paper's literal one.
 SOCM_METHODS = {"socm": "associative", "socm_domain": "domain"}
 KINDS = ("learned", "symbol_only", "novel")
+#: Epochs of the batch map timed beside online training in the scaling part.
+BATCH_EPOCHS = 5
 #: Methods that need a query's requirements cannot answer a bare symbol.
 _NEEDS_REQUIREMENTS = ("direct", "greedy", "hungarian")
 
@@ -232,7 +234,9 @@ def _evaluate_scenario(scn, Q: np.ndarray, seeds: int, runs: _Runs, index: int,
                       "symbol_only": model.allocate_many(symbol=ids, method=method).robot,
                       "novel": model.allocate_many(requires=Q, method=method).robot}
             alloc = median_seconds(lambda m=model, k=method: m.allocate_many(requires=Q, method=k))
-            batch = baselines.sequential(model.rank_many(task=ids, method=method))
+            # As `socm dispatch` does: each task to its best free robot that covers some of it.
+            batch = baselines.sequential(model.rank_many(task=ids, method=method),
+                                         covs["learned"] > 0)
             _single_query_metrics(runs, name, chosen, covs, best, able)
             _batch_metrics(runs, name, batch, covs["learned"], optimum)
             runs.add(name, "train_seconds", train_seconds)
@@ -331,7 +335,8 @@ def scaling(plan: BenchPlan, progress: Callable[[int, int], None] | None = None)
         have_minisom = True
     except ImportError:
         have_minisom = False
-    out = {"tasks": [], "features": [], "lattice": [], "minisom": have_minisom}
+    out = {"tasks": [], "features": [], "lattice": [], "minisom": have_minisom,
+           "iterations": plan.scaling_iterations}
     steps = len(plan.tasks_axis) + len(plan.features_axis) + len(plan.lattices) * len(plan.inputs)
     done = 0
 
@@ -364,6 +369,12 @@ def scaling(plan: BenchPlan, progress: Callable[[int, int], None] | None = None)
             bmus = median_seconds(lambda s=som, x=X: s.predict(x), repeat=3)
             row = {"inputs": n, "dim": d, "lattice": side, "train_seconds": train,
                    "bmu_seconds": bmus, "qe": float(som.quantization_error(X))}
+            batch = SelfOrganizingMap(side, side, iterations=BATCH_EPOCHS, qe_interval=0,
+                                      random_state=0, algorithm="batch")
+            start = time.perf_counter()
+            batch.fit(X)
+            row["batch_train_seconds"] = time.perf_counter() - start
+            row["batch_qe"] = float(batch.quantization_error(X))
             if have_minisom and n <= plan.minisom_max_inputs:
                 start = time.perf_counter()
                 ms = _minisom_online(X, side, side, plan.scaling_iterations, 0)
@@ -421,6 +432,10 @@ def _cell(summary: dict, scale: float, fmt: str) -> str:
     return f"{mean} ({fmt.format(summary['min'] * scale)}-{fmt.format(summary['max'] * scale)})"
 
 
+def scale_iterations(result: dict) -> str:
+    return f"{result['scaling']['iterations']:,}"
+
+
 def bench_markdown(result: dict) -> str:
     """The bench report: the method table, then the scaling tables."""
     sc = result["scenarios"]
@@ -453,8 +468,11 @@ def bench_markdown(result: dict) -> str:
     lines += ["", "## Time against lattice size, against MiniSom on the same data", ""]
     if not scale["minisom"]:
         lines += ["MiniSom is not installed (`pip install MiniSom`): its columns are empty.", ""]
-    lines += ["| inputs | lattice | train (s) | MiniSom train (s) | ratio | all BMUs (s) | "
-              "MiniSom BMUs (s) | ratio | QE | MiniSom QE |", "|---" * 10 + "|"]
+    lines += [f"Online training: {scale_iterations(result)} updates; batch map: "
+              f"{BATCH_EPOCHS} epochs over all inputs (`algorithm=\"batch\"`).", "",
+              "| inputs | lattice | train (s) | MiniSom train (s) | ratio | all BMUs (s) | "
+              "MiniSom BMUs (s) | ratio | QE | MiniSom QE | batch map (s) | batch QE |",
+              "|---" * 12 + "|"]
     for r in scale["lattice"]:
         def opt(key, fmt="{:.3f}", r=r):
             return fmt.format(r[key]) if key in r else "-"
@@ -462,7 +480,8 @@ def bench_markdown(result: dict) -> str:
                      f"{r['train_seconds']:.3f} | {opt('minisom_train_seconds')} | "
                      f"{opt('train_ratio', '{:.1f}x')} | {r['bmu_seconds']:.3f} | "
                      f"{opt('minisom_bmu_seconds')} | {opt('bmu_ratio', '{:.1f}x')} | "
-                     f"{r['qe']:.4f} | {opt('minisom_qe', '{:.4f}')} |")
+                     f"{r['qe']:.4f} | {opt('minisom_qe', '{:.4f}')} | "
+                     f"{r['batch_train_seconds']:.3f} | {r['batch_qe']:.4f} |")
     return "\n".join(lines) + "\n"
 
 
