@@ -271,59 +271,65 @@ def mean_distance_to(X, W, bmu):
 
 
 @njit(cache=True, nogil=True)
-def _round(x, decimals):
-    return np.round(x, decimals)
+def _round(x, scale):
+    """``numpy.round(x, decimals)`` with ``scale = 10.0 ** decimals``: the same steps."""
+    return np.rint(x * scale) / scale
+
+
+@njit(cache=True, nogil=True)
+def _keep_best(key, alive):
+    """Keep the robots whose key is the smallest among those alive; how many remain."""
+    best = np.inf
+    for r in range(key.shape[0]):
+        if alive[r] and key[r] < best:
+            best = key[r]
+    count = 0
+    for r in range(key.shape[0]):
+        alive[r] = alive[r] and key[r] == best
+        count += alive[r]
+    return count
 
 
 @njit(cache=True, nogil=True)
 def _associative_rows(S, at, recall, bmu, dist, C, threshold, decimals, out, start, stop):
-    """Rows ``start..stop-1`` of :func:`associative_top` (scratch arrays per call)."""
+    """Rows ``start..stop-1`` of :func:`associative_top`; each key only while tied."""
     n_robots, n_features = C.shape
     key = np.empty(n_robots)
     alive = np.empty(n_robots, dtype=np.bool_)
     rec = np.empty(n_features)
     for i in range(start, stop):
-        b, a = bmu[i], at[i]
+        alive[:] = True
         total = 0.0
         for f in range(n_features):
             total += S[i, f]
-            v = recall[a, f]
-            rec[f] = min(v, 1.0) if S[i, f] <= 0 and v >= threshold else 0.0
-        rec_total = 0.0
-        for f in range(n_features):
-            rec_total += rec[f]
-        alive[:] = True
-        for stage in range(4):
-            for r in range(n_robots):
-                if not alive[r]:
-                    continue
-                if stage == 3:
-                    key[r] = dist[b, r]
-                    continue
-                s = 0.0
+        for r in range(n_robots):  # 1: coverage of the stated requirements
+            c = 0.0
+            for f in range(n_features):
+                c += S[i, f] * C[r, f]
+            key[r] = _round(-(c / total) if total > 0 else 0.0, decimals)
+        if _keep_best(key, alive) > 1:
+            a = at[i]
+            rec_total = 0.0
+            for f in range(n_features):
+                v = recall[a, f]
+                rec[f] = min(v, 1.0) if S[i, f] <= 0 and v >= threshold else 0.0
+                rec_total += rec[f]
+            for r in range(n_robots):  # 2: coverage of the recalled requirements
+                c = 0.0
                 for f in range(n_features):
-                    w = S[i, f] if stage == 0 else rec[f] if stage == 1 else 0.0
-                    if stage == 2:  # capability beyond the stated and recalled requirements
+                    c += rec[f] * C[r, f]
+                key[r] = _round(-(c / rec_total) if rec_total > 0 else 0.0, decimals)
+            if _keep_best(key, alive) > 1:
+                for r in range(n_robots):  # 3: capability beyond both
+                    c = 0.0
+                    for f in range(n_features):
                         if S[i, f] <= 0 and rec[f] <= 0:
-                            s += C[r, f]
-                    else:
-                        s += w * C[r, f]
-                if stage == 0:
-                    key[r] = _round(-(s / total) if total > 0 else 0.0, decimals)
-                elif stage == 1:
-                    key[r] = _round(-(s / rec_total) if rec_total > 0 else 0.0, decimals)
-                else:
-                    key[r] = _round(s, decimals)
-            best = np.inf
-            for r in range(n_robots):
-                if alive[r] and key[r] < best:
-                    best = key[r]
-            count = 0
-            for r in range(n_robots):
-                alive[r] = alive[r] and key[r] == best
-                count += alive[r]
-            if count == 1:
-                break
+                            c += C[r, f]
+                    key[r] = _round(c, decimals)
+                if _keep_best(key, alive) > 1:
+                    for r in range(n_robots):  # 4: the map distance
+                        key[r] = dist[bmu[i], r]
+                    _keep_best(key, alive)
         for r in range(n_robots):
             if alive[r]:
                 out[i] = r
@@ -344,6 +350,6 @@ def associative_top(S, at, recall, bmu, dist, C, threshold, decimals):
     n = S.shape[0]
     out = np.empty(n, dtype=np.int64)
     for blk in prange((n + _BLOCK - 1) // _BLOCK):
-        _associative_rows(S, at, recall, bmu, dist, C, threshold, decimals, out,
+        _associative_rows(S, at, recall, bmu, dist, C, threshold, 10.0 ** decimals, out,
                           blk * _BLOCK, min(n, (blk + 1) * _BLOCK))
     return out
