@@ -262,9 +262,23 @@ def _differences(result: Reproduction) -> list[str]:
             if s["nearest_task"].get(paper_task, 0) < k:
                 out.append(f"- {caption}: the paper's nearest task ({paper_task}) comes out "
                            f"in {_share(s['nearest_task'], paper_task, k)} seeds.")
+    out.append(_nearest_by_input(result.model))
     out.append("- Training takes milliseconds here, not 21.204 s: a compiled online loop "
                "on 64 units of 23 dimensions, against the paper's unstated implementation.")
     return out
+
+
+def _nearest_by_input(model: SOCM) -> str:
+    """Why the novel query's BMU can lie with Float rather than PD: the nearest inputs."""
+    query = next(q for name, q, *_ in PAPER_TESTS if name == "novel")["requires"]
+    _, x, _ = model.query_vector(requires=query)
+    cosine = model._task_inputs @ (x / np.linalg.norm(x))
+    order = np.argsort(-cosine, kind="stable")[:3]
+    ids = model.scenario_.task_ids
+    ranked = ", ".join(f"{ids[i]} {cosine[i]:.3f}" for i in order)
+    return (f"- The novel query's nearest task inputs, by cosine: {ranked}. The paper names "
+            "PD; Float requires all three asked features and fewer others, so maps mostly "
+            "place the query in Float's cluster. The robot is the same.")
 
 
 def write_reproduction(result: Reproduction, out_dir: str | Path) -> list[Path]:
