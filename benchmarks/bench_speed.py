@@ -15,7 +15,6 @@ Prints, each as a median over repeated runs after one warm-up:
 from __future__ import annotations
 
 import argparse
-import math
 import subprocess
 import sys
 
@@ -23,23 +22,11 @@ import numpy as np
 
 from socm import SOCM, Ensemble, load_scenario
 from socm.encoding import task_inputs
-from socm.som import tau1
+from socm.evaluation import minisom_online
 from socm.timing import median_seconds
 
 PAPER_TRAIN_S = 21.204
 PAPER_ALLOC_S = 0.009
-
-
-def minisom_online(X: np.ndarray, seed: int, iterations: int = 2000):
-    """MiniSom with the paper's schedules (eqs. 6-9), trained online."""
-    from minisom import MiniSom
-
-    t1 = tau1(iterations, 5.0)
-    som = MiniSom(8, 8, X.shape[1], sigma=5.0, learning_rate=0.1, random_seed=seed,
-                  decay_function=lambda lr, t, n: lr * math.exp(-t / n))
-    som._sigma_decay_function = lambda s, t, n: s * math.exp(-t / t1)
-    som.train(X, iterations, random_order=True)
-    return som
 
 
 def fresh_process_first_fit() -> float:
@@ -64,7 +51,7 @@ def main() -> None:
     print(f"train paper config (SOCM.fit, 8x8, N=2000): median {ours * 1e3:.3f} ms "
           f"(target <= 1.5 ms; paper {PAPER_TRAIN_S} s, {PAPER_TRAIN_S / ours:,.0f}x)")
     try:
-        theirs = median_seconds(lambda: minisom_online(X, next(seeds)),
+        theirs = median_seconds(lambda: minisom_online(X, 8, 8, 2000, next(seeds)),
                                 max(5, args.repeat // 10), warmup=True)
     except ImportError:
         print("MiniSom is not installed (pip install MiniSom==2.3.6): ratio skipped")

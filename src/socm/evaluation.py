@@ -24,6 +24,7 @@ run = one scenario with one seed).
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -305,9 +306,8 @@ def _clustered(n: int, d: int, seed: int) -> np.ndarray:
     return centres[rng.integers(0, 20, n)] + 0.05 * rng.standard_normal((n, d))
 
 
-def _minisom_online(X, rows, cols, iterations, seed):
-    import math
-
+def minisom_online(X: np.ndarray, rows: int, cols: int, iterations: int, seed: int):
+    """MiniSom (optional dependency) trained online with the paper's schedules (eqs. 6-9)."""
     from minisom import MiniSom
 
     from .som import tau1
@@ -377,7 +377,7 @@ def scaling(plan: BenchPlan, progress: Callable[[int, int], None] | None = None)
             row["batch_qe"] = float(batch.quantization_error(X))
             if have_minisom and n <= plan.minisom_max_inputs:
                 start = time.perf_counter()
-                ms = _minisom_online(X, side, side, plan.scaling_iterations, 0)
+                ms = minisom_online(X, side, side, plan.scaling_iterations, 0)
                 row["minisom_train_seconds"] = time.perf_counter() - start
                 # MiniSom's own vectorised path to all BMUs (as in its quantization()).
                 row["minisom_bmu_seconds"] = median_seconds(

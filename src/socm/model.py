@@ -262,8 +262,8 @@ class SOCM:
         cov = coverage_of(req, self._capabilities)[0]
         best = scn.robots[int(order[0])]
         covered, missing = split_coverage(requirements, best.capabilities)
-        team, uncovered, nobody = self._apply_policy(policy, order, requirements, missing,
-                                                     max_team)
+        team, uncovered, nobody = self._apply_policy(policy, order, requirements, req[0],
+                                                     missing, max_team)
         distances = self._robot_distances[bmu]
         return Allocation(
             query=query,
@@ -288,13 +288,13 @@ class SOCM:
         )
 
     def _apply_policy(self, policy: str, order: np.ndarray, requirements: dict[str, float],
-                      missing: list[str], max_team: int
+                      weights: np.ndarray, missing: list[str], max_team: int
                       ) -> tuple[list[str], list[str], list[str]]:
         """The team sent, the requirements it lacks, and those no robot has (lists of
-        features in the order of ``requirements``, as ``missing`` is)."""
+        features in the order of ``requirements``, as ``missing`` is); ``weights`` is
+        ``requirements`` as an attribute code."""
         scn = self.scenario_
         names = scn.feature_names
-        weights = attribute_code(scn, requirements)
         required = weights > 0
         capable = self._capabilities > 0
 

@@ -136,7 +136,7 @@ def _stability(scenario, seed_range: range, progress) -> dict:
     for done, s in enumerate(seed_range, 1):
         fitted = SOCM(random_state=s).fit(scenario)
         for mode in ("unit", "task"):
-            model = fitted.with_domains(mode)
+            model = fitted if mode == fitted.domains else fitted.with_domains(mode)
             for name, query, *_ in PAPER_TESTS:
                 a = model.allocate(**query, method="domain")
                 counts[mode][name]["robot"][a.robot] += 1
