@@ -16,9 +16,10 @@ import pytest
 from numpy.testing import assert_allclose, assert_array_equal
 
 import socm
-from socm.allocation import RECALL_THRESHOLD
+from socm.allocation import RECALL_FLOOR, demand_of, rank_associative
 from socm.cli import main
 from socm.contextual import neighbourhood_recall
+from socm.encoding import requirement_matrix
 from socm.generate import generate_scenario, random_requirements
 
 FEATURES = ["Infrared", "Ultrasonic", "Camera", "CO2 detector", "Pan-tilt", "Arm", "Deploy O2",
@@ -107,10 +108,13 @@ def test_recalled_requirement_breaks_a_tie_on_the_stated_ones():
     assert a.nearest_task == "T0"
     assert a.given == {"A": 1.0}
     assert a.requirements == {"A": 1.0}
-    # The map recalls B, which T0 requires with A: the share of B around the BMU.
-    share = neighbourhood_recall(m.map_.weights_, 2)[flat(m, a.bmu), 1]
-    assert share >= RECALL_THRESHOLD
-    assert a.recalled == {"B": pytest.approx(share, abs=1e-12)}
+    # The map recalls what the neighbourhood requires beyond A, each feature
+    # weighted by its share there: B from T0 most, C and D from T1.
+    share = neighbourhood_recall(m.map_.weights_, 2)[flat(m, a.bmu)]
+    assert share[1] > 0.5 > share[2] == share[3] >= RECALL_FLOOR
+    assert share[4:].max() < 1e-12  # nothing requires E, F or G
+    assert a.recalled == {f: pytest.approx(share[i], abs=1e-12)
+                          for i, f in enumerate("ABCD") if i}
     # All three cover the stated A; R1 alone has the recalled B and wins, although
     # R0 is nearer on the map (and owns the BMU's domain).
     assert [(r["robot"], r["coverage"]) for r in a.ranking] == [
@@ -124,9 +128,9 @@ def test_recalled_requirement_only_breaks_ties():
     m = socm.SOCM(random_state=0).fit(tie_scenario())
     a = m.allocate(requires=["A", "G"])
     assert a.given == {"A": 1.0, "G": 1.0}
-    assert list(a.recalled) == ["B"]
-    # R2 covers both stated features and wins without the recalled B; among R1 and
-    # R0 (half each), the recalled B puts R1 first although R0 is nearer.
+    assert list(a.recalled) == ["B", "C", "D"]
+    # R2 covers both stated features and wins without the recalled ones; among R1
+    # and R0 (half each), the recalled B, C and D put R1 first although R0 is nearer.
     assert [(r["robot"], r["coverage"]) for r in a.ranking] == [
         ("R2", 1.0), ("R1", 0.5), ("R0", 0.5)]
     assert a.ranking[1]["distance"] > a.ranking[2]["distance"]
@@ -161,6 +165,58 @@ def test_task_query_states_its_requirements(paper):
         ["Infrared", "Ultrasonic", "Camera", "Pan-tilt", "Arm", "Mobile", "Land"], 1.0)
     assert a.requirements == a.given
     assert (a.robot, a.coverage) == ("Robot #2", pytest.approx(5 / 7))  # Table II: 5 of 7
+
+
+def test_task_query_recalls_nothing_and_agrees_with_its_symbol(paper):
+    for task in paper.scenario_.task_ids:
+        a, b = paper.allocate(task=task), paper.allocate(symbol=task)
+        assert a.recalled == {}
+        assert b.given == {} and b.recalled == a.given
+        assert [r["robot"] for r in a.ranking] == [r["robot"] for r in b.ranking], task
+
+
+def test_the_paper_tests_hold_on_every_map():
+    novel = ["Fast", "Battery >3h", "Aquatic"]
+    for seed in range(20):
+        m = socm.SOCM(random_state=seed).fit("paper")
+        answers = (m.allocate(task="Door").robot, m.allocate(symbol="Stairs").robot,
+                   m.allocate(requires=novel).robot)
+        assert answers == ("Robot #2", "Robot #2", "Robot #3"), seed
+
+
+def demand_scenario() -> socm.Scenario:
+    """R0 and R1 both have A and one feature more: R0's B is needed by two other
+    tasks, R1's D by none."""
+    return scenario("ABCD", {"T0": ["A"], "T1": ["B"], "T2": ["B", "C"]},
+                    {"R0": ["A", "B"], "R1": ["A", "D"], "R2": ["C"]})
+
+
+def test_spare_capability_in_demand_breaks_a_tie_between_equal_fits():
+    scn = demand_scenario()
+    assert_allclose(demand_of(requirement_matrix(scn)), [1 / 3, 2 / 3, 1 / 3, 0.0])
+    for seed in range(5):
+        m = socm.SOCM(random_state=seed).fit(scn)
+        for query in ({"task": "T0"}, {"symbol": "T0"}):
+            a = m.allocate(**query)
+            # Both cover A and have one feature to spare; R1's is wanted by no task,
+            # so R1 goes and R0 stays free for T1 and T2, whatever the map distance.
+            assert [r["robot"] for r in a.ranking[:2]] == ["R1", "R0"], (seed, query)
+            assert m.allocate_many(**{k: [v] for k, v in query.items()}).robot.tolist() == [1]
+
+
+def test_rank_associative_applies_its_keys_in_order():
+    z = np.zeros((1, 3))
+    one = np.ones((1, 3))
+    # Each key decides only where the ones before it tie; full ties keep robot order.
+    assert rank_associative(np.array([[0.5, 1.0, 1.0]]), np.array([[0, 0, 1.0]]), one, one,
+                            z).tolist() == [[2, 1, 0]]
+    assert rank_associative(one, one, np.array([[2.0, 1, 1]]), np.array([[0, 0.5, 0.25]]),
+                            np.array([[0, 0.2, 0.1]])).tolist() == [[2, 1, 0]]
+    assert rank_associative(one, one, one, one, np.array([[0.3, 0.2, 0.2]])).tolist() == [
+        [1, 2, 0]]
+    # Float noise below DECIMALS is not a preference: the distance decides.
+    assert rank_associative(one, one, np.array([[1 + 1e-15, 1.0, 1.0]]), one,
+                            np.array([[0.0, 0.2, 0.1]])).tolist() == [[0, 2, 1]]
 
 
 # -- batch queries -------------------------------------------------------------------

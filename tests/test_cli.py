@@ -486,6 +486,11 @@ OPTION_ERRORS = [
     ("unknown-command", ["frobnicate"], "socm: error: No such command 'frobnicate'.", None),
     ("extra-argument", ["allocate", "MODEL", "--task", "Door", "extra"],
      "socm allocate: error: Got unexpected extra argument(s) (extra)", None),
+    ("max-team-without-coalition", ["allocate", "MODEL", "--task", "Door", "--max-team", "2"],
+     "socm: error: --max-team goes with --policy coalition", None),
+    ("max-team-with-refuse", ["allocate", "MODEL", "--task", "Door", "--policy", "refuse",
+                              "--max-team", "2"],
+     "socm: error: --max-team goes with --policy coalition", None),
     ("reproduce-negative-seeds", ["reproduce", "--seeds", "-1"],
      "socm reproduce: error: Invalid value for '--seeds': ", "0"),
 ]
@@ -509,6 +514,8 @@ QUERY_ERRORS = [
      "commas)"),
     ("empty-requires", ["--requires", ""],
      "socm: error: --requires '': empty feature name (separate features with commas)"),
+    ("twice", ["--requires", "Fast,Aquatic,Fast=0.5"],
+     "socm: error: --requires 'Fast,Aquatic,Fast=0.5': 'Fast' is given twice"),
     ("weight-text", ["--requires", "Fast=abc"],
      "socm: error: --requires: weight of 'Fast' must be a number in (0, 1], got 'abc'"),
     ("weight-2", ["--requires", "Fast=2"],
@@ -633,8 +640,12 @@ def test_reproduce_report_json(reproduction):
     assert tests["learned"]["nearest_task"] == "Door"
     assert tests["learned"]["bmu"] == list(model.allocate(task="Door").bmu)
     assert report["seeds"] == 5
-    assert sorted(report["stability"]) == ["task", "unit"]
-    for mode in ("unit", "task"):
+    assert sorted(report["stability"]) == ["associative", "task", "unit"]
+    # The associative method gives the paper's robot for all three tests on every map.
+    assert {name: counts["robot"] for name, counts in report["stability"]["associative"].items()
+            } == {"learned": {"Robot #2": 5}, "symbol_only": {"Robot #2": 5},
+                  "novel": {"Robot #3": 5}}
+    for mode in ("unit", "task", "associative"):
         per_test = report["stability"][mode]
         assert sorted(per_test) == ["learned", "novel", "symbol_only"]
         for counts in per_test.values():

@@ -45,6 +45,9 @@ def test_paper_tests_by_consensus(paper32):
     assert stairs.confidence + sum(a["share"] for a in stairs.alternatives) == pytest.approx(1)
     d = stairs.to_dict()
     assert d["confidence"] == stairs.confidence and d["maps"] == 32 and d["robot"] == "Robot #2"
+    # The associative method breaks the Stairs tie the same way on every map.
+    stairs = paper32.allocate(symbol="Stairs")
+    assert (stairs.robot, stairs.confidence, stairs.alternatives) == ("Robot #2", 1.0, [])
 
 
 def test_consensus_is_stable_across_ensemble_seeds():

@@ -291,7 +291,8 @@ def _keep_best(key, alive):
 
 
 @njit(cache=True, nogil=True)
-def _associative_rows(S, at, recall, bmu, dist, C, threshold, decimals, out, start, stop):
+def _associative_rows(S, at, recall, bmu, dist, C, demand, threshold, decimals, out, start,
+                      stop):
     """Rows ``start..stop-1`` of :func:`associative_top`; each key only while tied."""
     n_robots, n_features = C.shape
     key = np.empty(n_robots)
@@ -327,9 +328,16 @@ def _associative_rows(S, at, recall, bmu, dist, C, threshold, decimals, out, sta
                             c += C[r, f]
                     key[r] = _round(c, decimals)
                 if _keep_best(key, alive) > 1:
-                    for r in range(n_robots):  # 4: the map distance
-                        key[r] = dist[bmu[i], r]
-                    _keep_best(key, alive)
+                    for r in range(n_robots):  # 4: the demand for what is beyond
+                        c = 0.0
+                        for f in range(n_features):
+                            if S[i, f] <= 0 and rec[f] <= 0:
+                                c += C[r, f] * demand[f]
+                        key[r] = _round(c, decimals)
+                    if _keep_best(key, alive) > 1:
+                        for r in range(n_robots):  # 5: the map distance
+                            key[r] = dist[bmu[i], r]
+                        _keep_best(key, alive)
         for r in range(n_robots):
             if alive[r]:
                 out[i] = r
@@ -337,19 +345,20 @@ def _associative_rows(S, at, recall, bmu, dist, C, threshold, decimals, out, sta
 
 
 @njit(cache=True, nogil=True, parallel=True)
-def associative_top(S, at, recall, bmu, dist, C, threshold, decimals):
+def associative_top(S, at, recall, bmu, dist, C, demand, threshold, decimals):
     """The associative method's robot for each query (see ``socm.allocation``).
 
     Keys, smallest first, each only where the ones before tie: minus the
     weighted coverage of the stated requirements ``S``; minus the coverage of
-    the recalled ones (features ``S`` leaves out whose share ``recall[at]``
-    reaches ``threshold``); the capability of robots ``C`` beyond both; the
-    map distance ``dist[bmu]``. Keys are rounded to ``decimals``; full ties go
+    the recalled ones (features ``S`` leaves out, weighted by their share
+    ``recall[at]`` where it reaches ``threshold``); the capability of robots ``C`` beyond both; that
+    capability weighted by the tasks' ``demand`` for each feature; the map
+    distance ``dist[bmu]``. Keys are rounded to ``decimals``; full ties go
     to the lowest robot index.
     """
     n = S.shape[0]
     out = np.empty(n, dtype=np.int64)
     for blk in prange((n + _BLOCK - 1) // _BLOCK):
-        _associative_rows(S, at, recall, bmu, dist, C, threshold, 10.0 ** decimals, out,
-                          blk * _BLOCK, min(n, (blk + 1) * _BLOCK))
+        _associative_rows(S, at, recall, bmu, dist, C, demand, threshold, 10.0 ** decimals,
+                          out, blk * _BLOCK, min(n, (blk + 1) * _BLOCK))
     return out

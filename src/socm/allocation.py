@@ -5,12 +5,15 @@ Two methods rank the robots for a query whose BMU is known:
 - ``"domain"``, the paper's: robots by the distance of their vectors to the
   weights that decide the BMU's domain; the first owns the domain.
 - ``"associative"`` (default): the map as an associative memory. The query's
-  stated requirements count first (weighted coverage), requirements recalled
-  from the BMU's neighbourhood decide between robots that cover the stated
-  ones equally, then the closest fit (least capability to spare beyond what
-  is asked and recalled), and the map distance decides what is still tied. A
-  symbol-only query states nothing; its recalled requirements are those
-  learned for the task.
+  stated requirements count first (weighted coverage); requirements recalled
+  from the BMU's neighbourhood (each weighted by the share of the
+  neighbourhood that needs it) decide between robots that cover the stated
+  ones equally; then the closest fit (least capability to spare beyond what
+  is asked and recalled); then, of equal fits, the robot whose spare
+  capability the scenario's tasks need least (it leaves in-demand robots
+  free); and the map distance decides what is still tied. A learned task or
+  its bare symbol recalls the task's learned requirements instead, so both
+  give the same robot.
 
 Three policies say what happens when the best robot cannot do everything:
 ``"allocate"`` (send it anyway, flagged; the paper's behaviour),
@@ -30,6 +33,7 @@ __all__ = [
     "Allocation",
     "BatchAllocation",
     "coverage_of",
+    "demand_of",
     "excess",
     "rank_associative",
     "recalled_requirements",
@@ -38,8 +42,9 @@ __all__ = [
 
 METHODS = ("associative", "domain")
 POLICIES = ("allocate", "refuse", "coalition")
-#: Neighbourhood share above which a requirement the query left out is recalled.
-RECALL_THRESHOLD = 0.5
+#: Neighbourhood share below which a requirement the query left out is not recalled:
+#: the far tail of the Gaussian, not context. Above it, the share is the weight.
+RECALL_FLOOR = 0.01
 DECIMALS = 12  # coverage keys are compared after rounding: float noise is not a preference
 
 
@@ -59,23 +64,38 @@ def coverage_of(R: np.ndarray, C: np.ndarray) -> np.ndarray:
 
 
 def recalled_requirements(stated: np.ndarray, recall: np.ndarray) -> np.ndarray:
-    """Requirements recalled for each query: features it leaves out that most of its
-    BMU's neighbourhood requires (``recall`` rows: the neighbourhood's shares)."""
-    return np.where((stated <= 0) & (recall >= RECALL_THRESHOLD), np.minimum(recall, 1.0), 0.0)
+    """Requirements recalled for each query: every feature it leaves out, weighted by
+    the share of its BMU's neighbourhood that requires it (``recall`` rows).
+
+    The weight is continuous in the share on purpose: a cut-off such as "most
+    of the neighbourhood" flips features in and out between maps trained with
+    different seeds, and with them the robot chosen.
+    """
+    return np.where((stated <= 0) & (recall >= RECALL_FLOOR), np.minimum(recall, 1.0), 0.0)
 
 
-def excess(requirements: np.ndarray, C: np.ndarray) -> np.ndarray:
-    """Capability weight each robot has beyond the requirements (rows x robots)."""
-    return (C.sum(axis=1)[None, :] - (requirements > 0) @ C.T)
+def excess(requirements: np.ndarray, C: np.ndarray, value: np.ndarray | None = None
+           ) -> np.ndarray:
+    """Capability each robot has beyond the requirements (rows x robots), each
+    feature counted at ``value`` (1 by default; the tasks' demand for it in the
+    associative ranking's fourth key)."""
+    Cv = C if value is None else C * value
+    return Cv.sum(axis=1)[None, :] - (requirements > 0) @ Cv.T
+
+
+def demand_of(R: np.ndarray) -> np.ndarray:
+    """Each feature's demand: its mean weight over the tasks ``R`` (tasks x features)."""
+    return R.mean(axis=0) if len(R) else np.zeros(R.shape[1])
 
 
 def rank_associative(stated_cov: np.ndarray, recalled_cov: np.ndarray, spare: np.ndarray,
-                     distance: np.ndarray) -> np.ndarray:
+                     spare_demand: np.ndarray, distance: np.ndarray) -> np.ndarray:
     """Robot order per query: stated coverage, then recalled coverage (both
-    descending), then spare capability (ascending: the closest fit first, which
-    leaves versatile robots free), then map distance (ascending); full ties
-    keep robot order."""
-    keys = [np.round(k, DECIMALS) for k in (-stated_cov, -recalled_cov, spare)]
+    descending), then spare capability and then the tasks' demand for it (both
+    ascending: the closest fit first, and of equal fits the one whose spare
+    capability the other tasks need least, which leaves in-demand robots free),
+    then map distance (ascending); full ties keep robot order."""
+    keys = [np.round(k, DECIMALS) for k in (-stated_cov, -recalled_cov, spare, spare_demand)]
     return np.lexsort((distance, *keys[::-1]), axis=-1)
 
 

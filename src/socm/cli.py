@@ -66,6 +66,8 @@ def _parse_requires(text: str) -> dict[str, float]:
         if not name:
             raise InputError(f"--requires {text!r}: empty feature name (separate features "
                              "with commas)")
+        if name in weights:
+            raise InputError(f"--requires {text!r}: '{name}' is given twice")
         try:
             weights[name] = float(value) if sep else 1.0
         except ValueError:
@@ -134,8 +136,9 @@ MethodOpt = Annotated[Method, typer.Option(
 PolicyOpt = Annotated[Policy, typer.Option(
     help="When the best robot lacks requirements: 'allocate' it anyway (the paper's), "
          "'refuse' (send nobody) or send the smallest 'coalition' that covers them.")]
-MaxTeamOpt = Annotated[int, typer.Option("--max-team", min=1, metavar="K",
-                                         help="Largest coalition (k of kWTA), >= 1.")]
+MaxTeamOpt = Annotated[int | None, typer.Option(
+    "--max-team", min=1, metavar="K",
+    help="With --policy coalition: the largest team (k of kWTA), >= 1.  [default: 3]")]
 
 
 def _weights_text(weights: dict[str, float]) -> str:
@@ -333,14 +336,16 @@ def allocate_cmd(
     requires: RequiresOpt = None,
     method: MethodOpt = Method.associative,
     policy: PolicyOpt = Policy.allocate,
-    max_team: MaxTeamOpt = 3,
+    max_team: MaxTeamOpt = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
 ) -> None:
     """Allocate a task, a bare symbol or a list of requirements to a robot (or a team)."""
     query = _query(task, symbol, requires)
+    if max_team is not None and policy is not Policy.coalition:
+        raise InputError("--max-team goes with --policy coalition")
     model = SOCM.load(model_file)  # a single map, or an ensemble that votes
     result = model.allocate(**query, method=method.value, policy=policy.value,
-                            max_team=max_team)
+                            max_team=3 if max_team is None else max_team)
     if as_json:
         sys.stdout.write(json.dumps(result.to_dict()) + "\n")
         return

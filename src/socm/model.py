@@ -14,10 +14,11 @@ from .allocation import (
     DECIMALS,
     METHODS,
     POLICIES,
-    RECALL_THRESHOLD,
+    RECALL_FLOOR,
     Allocation,
     BatchAllocation,
     coverage_of,
+    demand_of,
     excess,
     rank_associative,
     recalled_requirements,
@@ -151,6 +152,7 @@ class SOCM:
             W, robot_inputs(self.scenario_), self.labels_, self.task_bmus_, self.domains)
         self._requirements = requirement_matrix(self.scenario_)
         self._capabilities = capability_matrix(self.scenario_)
+        self._demand = demand_of(self._requirements)
         self.__dict__.pop("_recall", None)  # recomputed on first use, from these weights
         return self
 
@@ -212,14 +214,17 @@ class SOCM:
         if method == "domain":
             return np.argsort(distance, axis=1, kind="stable")
         C = self._capabilities
+        asked = stated + recalled
         return rank_associative(coverage_of(stated, C), coverage_of(recalled, C),
-                                excess(stated + recalled, C), distance)
+                                excess(asked, C), excess(asked, C, self._demand), distance)
 
-    def _recalled(self, kind: str, bmu: np.ndarray, stated: np.ndarray,
-                  symbols: np.ndarray | None = None) -> np.ndarray:
-        """Recalled requirement rows: for symbols the learned tasks', else the map's."""
-        if kind == "symbol":
-            return self._requirements[symbols]
+    def _recalled(self, bmu: np.ndarray, stated: np.ndarray,
+                  tasks: np.ndarray | None = None) -> np.ndarray:
+        """Recalled requirement rows. A learned task or its bare symbol recalls the
+        task's learned requirements, less those stated (a whole task states them
+        all); a requirement-only query recalls from its BMU's neighbourhood."""
+        if tasks is not None:
+            return np.where(stated > 0, 0.0, self._requirements[tasks])
         return recalled_requirements(stated, self._recall[bmu])
 
     def allocate(self, task: str | None = None, symbol: str | None = None,
@@ -251,8 +256,8 @@ class SOCM:
         bmu = int(self._best_units(x[None, :])[0])  # normalises x as allocate_many does
         stated = attribute_code(scn, given)[None, :]
         kind = next(iter(query))
-        symbols = np.array([task_index(scn, symbol)]) if symbol is not None else None
-        recalled_row = (self._recalled(kind, np.array([bmu]), stated, symbols)
+        tasks = None if kind == "requires" else np.array([task_index(scn, task or symbol)])
+        recalled_row = (self._recalled(np.array([bmu]), stated, tasks)
                         if method == "associative" or kind == "symbol" else np.zeros_like(stated))
         order = self._rank(method, np.array([bmu]), stated, recalled_row)[0]
         names = scn.feature_names
@@ -329,12 +334,12 @@ class SOCM:
         if method == "domain":
             return BatchAllocation(robot=self.domains_[bmu], bmu=bmu)
 
-        # Symbols recall their learned task's requirements whole; others, the map's.
-        at, recall, threshold = ((idx, self._requirements, 0.0) if kind == "symbol"
-                                 else (bmu, self._recall, RECALL_THRESHOLD))
+        # Tasks and symbols recall their learned requirements; others, the map's.
+        at, recall, threshold = ((idx, self._requirements, 0.0) if idx is not None
+                                 else (bmu, self._recall, RECALL_FLOOR))
         robot = _kernels.associative_top(np.ascontiguousarray(stated), at, recall, bmu,
-                                         self._robot_distances, self._capabilities, threshold,
-                                         DECIMALS)
+                                         self._robot_distances, self._capabilities, self._demand,
+                                         threshold, DECIMALS)
         return BatchAllocation(robot=robot, bmu=bmu)
 
     def rank_many(self, requires=None, task: Sequence[str] | None = None,
@@ -343,7 +348,7 @@ class SOCM:
         """Every robot, best first, for each query: shape (n, robots); the
         ``ranking`` of :meth:`allocate` as indices."""
         kind, idx, stated, bmu = self._batch(requires, task, symbol, method)
-        recalled = (self._recalled(kind, bmu, stated, idx) if method == "associative"
+        recalled = (self._recalled(bmu, stated, idx) if method == "associative"
                     else np.zeros_like(stated))
         return self._rank(method, bmu, stated, recalled)
 

@@ -130,21 +130,25 @@ def run_reproduction(seed: int = 0, seeds: int = 100, domains: str = "unit",
 
 
 def _stability(scenario, seed_range: range, progress) -> dict:
-    """For each domain mode and test: how often each robot and nearest task came out."""
-    counts = {mode: {name: {"robot": Counter(), "nearest_task": Counter()}
-                     for name, *_ in PAPER_TESTS} for mode in ("unit", "task")}
+    """For the paper's rule in each domain mode, and for the associative method: how
+    often each robot and nearest task came out in each test."""
+    rules = ("unit", "task", "associative")
+    counts = {rule: {name: {"robot": Counter(), "nearest_task": Counter()}
+                     for name, *_ in PAPER_TESTS} for rule in rules}
     for done, s in enumerate(seed_range, 1):
         fitted = SOCM(random_state=s).fit(scenario)
-        for mode in ("unit", "task"):
+        for rule in rules:
+            mode = fitted.domains if rule == "associative" else rule
             model = fitted if mode == fitted.domains else fitted.with_domains(mode)
+            method = "associative" if rule == "associative" else "domain"
             for name, query, *_ in PAPER_TESTS:
-                a = model.allocate(**query, method="domain")
-                counts[mode][name]["robot"][a.robot] += 1
-                counts[mode][name]["nearest_task"][a.nearest_task] += 1
+                a = model.allocate(**query, method=method)
+                counts[rule][name]["robot"][a.robot] += 1
+                counts[rule][name]["nearest_task"][a.nearest_task] += 1
         if progress is not None:
             progress(done, len(seed_range))
-    return {mode: {name: {k: dict(c.most_common()) for k, c in per.items()}
-                   for name, per in tests.items()} for mode, tests in counts.items()}
+    return {rule: {name: {k: dict(c.most_common()) for k, c in per.items()}
+                   for name, per in tests.items()} for rule, tests in counts.items()}
 
 
 # -- writing -------------------------------------------------------------------------
@@ -223,22 +227,28 @@ def _stability_markdown(result: Reproduction) -> list[str]:
     k = result.seeds
     lines = ["", f"## Stability over {k} seeds ({result.seed} .. {result.seed + k - 1})", "",
              "The paper reports one run. Each seed trains a new map; the counts say how "
-             "often each answer came out, for both domain modes.", "",
-             "| test | domains | robot counts | nearest-task counts | paper's robot | "
+             "often each answer came out: for the paper's rule with both domain modes, and "
+             "for the associative method (the default of `socm allocate`).", "",
+             "| test | rule | robot counts | nearest-task counts | paper's robot | "
              "paper's nearest task |", "|---|---|---|---|---|---|"]
+    labels = {"unit": "paper's, `unit` domains", "task": "paper's, `task` domains",
+              "associative": "associative"}
     for name, _q, _c, paper_robot, paper_task in PAPER_TESTS:
-        for mode in ("unit", "task"):
-            s = result.stability[mode][name]
+        for rule, label in labels.items():
+            s = result.stability[rule][name]
             robots = ", ".join(f"{r}: {n}" for r, n in s["robot"].items())
             tasks = ", ".join(f"{t}: {n}" for t, n in s["nearest_task"].items())
-            lines.append(f"| {name} | {mode} | {robots} | {tasks} | "
+            lines.append(f"| {name} | {label} | {robots} | {tasks} | "
                          f"{_share(s['robot'], paper_robot, k)} | "
                          f"{_share(s['nearest_task'], paper_task, k)} |")
     lines += ["", "`unit` (the default) is the paper's construction: every unit goes to the "
               "robot vector nearest to its own weights, the same Euclidean match that builds "
               "the contextual map. `task` hands each task's whole cluster to one robot; it is "
               "steadier where two robots tie on a task's requirements (Climbing stairs: "
-              "Robot #1 and Robot #2 each have 4 of its 6 features)."]
+              "Robot #1 and Robot #2 each have 4 of its 6 features). The associative method "
+              "ranks by coverage first and breaks that tie by what each robot has to spare "
+              "(Robot #1's Battery >3h is needed by 6 tasks, Robot #2's Arm by 3), the same "
+              "way on every map."]
     return lines
 
 
