@@ -13,10 +13,14 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
 from numpy.testing import assert_allclose, assert_array_equal
 
 import socm
-from socm.allocation import RECALL_FLOOR, demand_of, rank_associative
+from socm import _kernels
+from socm.allocation import DECIMALS, RECALL_FLOOR, demand_of, rank_associative
 from socm.cli import main
 from socm.contextual import neighbourhood_recall
 from socm.encoding import requirement_matrix
@@ -204,19 +208,53 @@ def test_spare_capability_in_demand_breaks_a_tie_between_equal_fits():
             assert m.allocate_many(**{k: [v] for k, v in query.items()}).robot.tolist() == [1]
 
 
+def keys(*rows) -> np.ndarray:
+    """One query's associative keys, a row of five per robot."""
+    return np.array([rows], dtype=float)
+
+
 def test_rank_associative_applies_its_keys_in_order():
-    z = np.zeros((1, 3))
-    one = np.ones((1, 3))
     # Each key decides only where the ones before it tie; full ties keep robot order.
-    assert rank_associative(np.array([[0.5, 1.0, 1.0]]), np.array([[0, 0, 1.0]]), one, one,
-                            z).tolist() == [[2, 1, 0]]
-    assert rank_associative(one, one, np.array([[2.0, 1, 1]]), np.array([[0, 0.5, 0.25]]),
-                            np.array([[0, 0.2, 0.1]])).tolist() == [[2, 1, 0]]
-    assert rank_associative(one, one, one, one, np.array([[0.3, 0.2, 0.2]])).tolist() == [
-        [1, 2, 0]]
-    # Float noise below DECIMALS is not a preference: the distance decides.
-    assert rank_associative(one, one, np.array([[1 + 1e-15, 1.0, 1.0]]), one,
-                            np.array([[0.0, 0.2, 0.1]])).tolist() == [[0, 2, 1]]
+    assert rank_associative(keys([-0.5, 0, 0, 0, 0], [-1, 0, 0, 0, 0], [-1, -1, 0, 0, 0])
+                            ).tolist() == [[2, 1, 0]]
+    assert rank_associative(keys([-1, -1, 2, 0, 0], [-1, -1, 1, 0.5, 0.2],
+                                 [-1, -1, 1, 0.25, 0.1])).tolist() == [[2, 1, 0]]
+    assert rank_associative(keys([0, 0, 0, 0, 0.3], [0, 0, 0, 0, 0.2], [0, 0, 0, 0, 0.2])
+                            ).tolist() == [[1, 2, 0]]
+
+
+def test_associative_keys_on_a_hand_made_query():
+    # Features A B C D; the query states A (weight 1) and B (0.5) and recalls C at 0.4.
+    C = np.array([[1.0, 0, 1, 1], [1, 1, 0, 0], [0, 1, 1, 0]])
+    S = np.array([[1.0, 0.5, 0, 0]])
+    recall = np.array([[0.9, 0.9, 0.4, 0.005]])  # D's share is under the floor
+    demand = np.array([0.5, 0.5, 0.25, 0.75])
+    dist = np.array([[0.3, 0.2, 0.1]])
+    k = _kernels.associative_keys(S, np.array([0]), recall, np.array([0]), dist, C, demand,
+                                  RECALL_FLOOR, DECIMALS)
+    assert_allclose(k[0], [[-2 / 3, -1, 1, 0.75, 0.3],   # has A, C and the spare D
+                           [-1, 0, 0, 0, 0.2],           # has A and B, not C
+                           [-1 / 3, -1, 0, 0, 0.1]], atol=1e-15)
+    assert rank_associative(k).tolist() == [[1, 0, 2]]
+    top = _kernels.associative_top(S, np.array([0]), recall, np.array([0]), dist, C, demand,
+                                   RECALL_FLOOR, DECIMALS)
+    assert top.tolist() == [1]
+
+
+def test_one_query_and_a_batch_agree_on_a_rounding_boundary():
+    # Two robots with the same spare capability, written as one weight and as two
+    # that sum to it: equal to 12 decimals, so the map distance decides, in both paths.
+    x, y = 0.15652392941, 0.2883498581265
+    scn = scenario("ABCD", {"T": ["A"], "U": ["B", "C", "D"]},
+                   {"P": {"A": 1.0, "B": x, "C": y}, "Q": {"A": 1.0, "D": x + y}})
+    for seed in range(5):
+        m = socm.SOCM(random_state=seed).fit(scn)
+        for query in ({"task": "T"}, {"symbol": "T"}):
+            one = m.allocate(**query).robot
+            many = m.allocate_many(**{k: [v] for k, v in query.items()}).robot
+            ranked = m.rank_many(**{k: [v] for k, v in query.items()})
+            assert [one] == [scn.robots[r].name for r in many] == [
+                scn.robots[r].name for r in ranked[:, 0]], (seed, query)
 
 
 # -- batch queries -------------------------------------------------------------------
@@ -255,6 +293,16 @@ def test_allocate_many_equals_looping_allocate(request, which, method):
         looped = [model.allocate(**{kind: t}, method=method) for t in ids]
         assert [robots[int(r)] for r in batch.robot] == [a.robot for a in looped]
         assert batch.bmu.tolist() == [flat(model, a.bmu) for a in looped]
+
+
+@settings(max_examples=60, deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(arrays(np.float64, (20, 12), elements=st.floats(0, 1)))
+def test_the_batch_choice_is_the_first_of_the_full_ranking(generated, rows):
+    # Full-precision weights: no two paths may round a key differently.
+    rows[rows.sum(axis=1) == 0, 0] = 1.0
+    top = generated.allocate_many(requires=rows).robot
+    assert_array_equal(top, generated.rank_many(requires=rows)[:, 0])
 
 
 def test_batch_associative_gives_best_coverage_on_generated(generated):

@@ -8,7 +8,9 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose, assert_array_equal
 
-from socm.som import SelfOrganizingMap, lattice_shape, learning_rate, neighborhood, sigma, tau1
+from socm.encoding import task_inputs
+from socm.scenario import load_scenario
+from socm.som import SelfOrganizingMap, lattice_shape, sigma, tau1
 
 N = 2000
 SIGMA0 = 5.0
@@ -75,39 +77,60 @@ def test_sigma_schedule():
                     [5.0, math.sqrt(5.0), 1.0], rtol=1e-14)
 
 
-def test_learning_rate_schedule():
-    assert learning_rate(0, N, ETA0) == 0.1
-    assert learning_rate(N - 1, N, ETA0) == pytest.approx(0.1 * math.exp(-(N - 1) / N),
-                                                          rel=1e-15)
-    assert learning_rate(N - 1, N, ETA0) == pytest.approx(0.0368063, abs=1e-7)
-    assert learning_rate(N, N, ETA0) == pytest.approx(0.1 / math.e, rel=1e-15)
-    assert_allclose(learning_rate(np.arange(3), 2, 0.5),
-                    [0.5, 0.5 * math.exp(-0.5), 0.5 * math.exp(-1.0)], rtol=1e-15)
+# -- eqs. 4-5, 8-9 through the compiled training loop ---------------------------------
+def test_neighbourhood_of_one_update_is_equations_4_and_5():
+    # One iteration from zero weights towards x = 1 with the BMU pinned at (1, 1): each
+    # unit moves by eta0 h, h = exp(-d^2 / (2 sigma0^2)), d^2 its squared lattice
+    # distance to the BMU (eq. 5).
+    W = np.zeros((3, 4, 1))
+    W[1, 1] = 0.5  # nearest to x = 1
+    som = SelfOrganizingMap(3, 4, iterations=1, qe_interval=0).fit(
+        np.array([[1.0]]), initial_weights=W, order=[0])
+    d2 = np.array([[2, 1, 2, 5], [1, 0, 1, 4], [2, 1, 2, 5]])
+    factor = (som.weights_[..., 0] - W[..., 0]) / (1.0 - W[..., 0])
+    assert_allclose(factor, ETA0 * np.exp(-d2 / (2 * SIGMA0**2)), rtol=1e-13)
+    assert factor[1, 1] == pytest.approx(ETA0, rel=1e-15)
+    assert factor[0, 3] == pytest.approx(0.1 * math.exp(-5 / 50), rel=1e-13)
 
 
-# -- eqs. 4-5: Gaussian neighbourhood ------------------------------------------------------
-def test_neighborhood_centre_of_3x3():
-    s = 2.0
-    side, diag = math.exp(-1 / (2 * s * s)), math.exp(-2 / (2 * s * s))
-    expected = np.array([[diag, side, diag],
-                         [side, 1.0, side],
-                         [diag, side, diag]])
-    h = neighborhood(3, 3, (1, 1), s)
-    assert h.shape == (3, 3)
-    assert h[1, 1] == 1.0
-    assert_allclose(h, expected, rtol=1e-15)
+@pytest.mark.parametrize("algorithm", ["online", "batch"])
+@pytest.mark.parametrize("dim", [1, 2, 5])
+def test_fit_leaves_the_initial_weights_alone(algorithm, dim):
+    W = np.random.default_rng(dim).random((3, 4, dim))
+    before = W.copy()
+    som = SelfOrganizingMap(3, 4, iterations=3, qe_interval=0, algorithm=algorithm)
+    som.fit(np.ones((2, dim)), initial_weights=W)
+    assert_array_equal(W, before)
+    assert not np.array_equal(som.weights_, W)
 
 
-def test_neighborhood_corner_of_2x4():
-    s = 1.5
-    d2 = np.array([[0, 1, 4, 9],
-                   [1, 2, 5, 10]])  # squared lattice distances to (0, 0), eq. 5
-    expected = np.array([[math.exp(-d / (2 * s * s)) for d in row] for row in d2])
-    h = neighborhood(2, 4, (0, 0), s)
-    assert_allclose(h, expected, rtol=1e-15)
-    assert h[0, 0] == 1.0
-    assert h[0, 1] == pytest.approx(math.exp(-1 / 4.5), rel=1e-15)
-    assert h[1, 3] == pytest.approx(math.exp(-10 / 4.5), rel=1e-15)
+def reference_training(X, W, order, sigma0=SIGMA0, eta0=ETA0):
+    """Eqs. 3-9 written out one iteration at a time, in plain NumPy."""
+    W = np.array(W, dtype=float)
+    rows, cols, _ = W.shape
+    N = len(order)
+    r, c = np.indices((rows, cols))
+    for n, i in enumerate(order):
+        x = X[i]
+        bmu = np.argmin(((W - x) ** 2).sum(axis=2))  # eq. 3
+        br, bc = divmod(int(bmu), cols)
+        s = sigma0 * math.exp(-n / (N / math.log(sigma0)))  # eqs. 6-7
+        eta = eta0 * math.exp(-n / N)  # eq. 9
+        h = np.exp(-((r - br) ** 2 + (c - bc) ** 2) / (2 * s * s))  # eqs. 4-5
+        W += eta * h[..., None] * (x - W)  # eq. 8
+    return W
+
+
+def test_a_whole_training_run_follows_the_equations():
+    # The paper's configuration: 10 task inputs, an 8 x 8 lattice, N = 2000; eta at the
+    # last iteration is 0.1 exp(-1999/2000) = 0.0368, sigma 5^(1/2000) = 1.0008.
+    X = task_inputs(load_scenario("paper"))
+    rng = np.random.default_rng(3)
+    W0 = rng.random((8, 8, X.shape[1]))
+    order = rng.integers(0, len(X), N)
+    som = SelfOrganizingMap(8, 8, iterations=N, qe_interval=0).fit(
+        X, initial_weights=W0, order=order)
+    assert_allclose(som.weights_, reference_training(X, W0, order), rtol=0, atol=1e-12)
 
 
 # -- eq. 3: best-matching unit -------------------------------------------------------------
@@ -130,12 +153,10 @@ def test_bmu_tie_in_training_updates_around_the_lowest_index():
     X = np.array([[1.0, 2.0]])
     som = SelfOrganizingMap(2, 3, iterations=1, qe_interval=0).fit(
         X, initial_weights=W, order=[0])
-    h = neighborhood(2, 3, (0, 1), SIGMA0)
-    expected = W + ETA0 * h[..., None] * (X[0] - W)
-    assert_allclose(som.weights_, expected, rtol=1e-14, atol=0)
+    assert_allclose(som.weights_, reference_training(X, W, [0]), rtol=1e-14, atol=0)
     # Centred on unit 4 instead, the weights would differ.
-    h3 = neighborhood(2, 3, (1, 1), SIGMA0)
-    assert not np.allclose(som.weights_, W + ETA0 * h3[..., None] * (X[0] - W))
+    h4 = np.exp(-np.array([[2, 1, 2], [1, 0, 1]]) / (2 * SIGMA0**2))  # d^2 to (1, 1)
+    assert not np.allclose(som.weights_, W + ETA0 * h4[..., None] * (X[0] - W))
 
 
 def test_bmu_is_euclidean_argmin():

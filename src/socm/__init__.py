@@ -3,8 +3,10 @@
 The pipeline runs one way: a :class:`Scenario` (tasks, robots, features) is
 encoded into vectors, a :class:`SelfOrganizingMap` learns them, the
 :class:`SOCM` labels every unit with its task (the contextual map) and hands it
-to a robot (the nested domains), and queries are allocated to the robot whose
-domain holds their best-matching unit.
+to a robot (the nested domains). A query goes to the robot whose domain holds
+its best-matching unit (the paper's rule, ``method="domain"``) or, by default,
+to the robot that best covers what it asks, with the map recalling what it
+leaves out (``method="associative"``).
 """
 
 from .allocation import Allocation, BatchAllocation

@@ -1,6 +1,8 @@
 """Compiled inner loops (numba). Weights are held unit-minor, as ``wT[dim, units]``,
-so every inner loop runs over units and vectorises without reordering a sum:
-results are the same bits as the plain sequential formulas.
+so every inner loop runs over units and vectorises without reordering a sum over
+dimensions. Training agrees with a plain transcription of eqs. 3-9 to rounding
+(the Gaussian is built by products, not one ``exp`` per unit); the tests compare
+a whole run.
 
 The compiled code is cached on disk (``cache=True``): only the first process pays
 for compilation. ``nogil=True`` lets threads train several maps at once.
@@ -290,52 +292,119 @@ def _keep_best(key, alive):
     return count
 
 
+#: The associative method's keys per robot, compared in this order (``socm.allocation``).
+N_KEYS = 5
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _recalled(S, i, recall, a, threshold, rec):
+    """Fill ``rec`` with query ``i``'s recalled requirements: the features ``S[i]``
+    leaves out, weighted by their share ``recall[a]`` where it reaches
+    ``threshold``. Returns their total."""
+    total = 0.0
+    for f in range(rec.shape[0]):
+        v = recall[a, f]
+        rec[f] = v if S[i, f] <= 0 and v >= threshold else 0.0
+        total += rec[f]
+    return total
+
+
+# The key helpers take whole arrays and indices, not row views: a view in a hot
+# loop costs a reference count, which two threads then fight over.
+@njit(cache=True, nogil=True, inline="always")
+def _stated_key(S, i, s_total, C, r, scale):
+    """Key 0: minus robot ``r``'s weighted coverage of query ``i``'s stated requirements."""
+    c = 0.0
+    for f in range(C.shape[1]):
+        c += S[i, f] * C[r, f]
+    return _round(-(c / s_total) if s_total > 0 else 0.0, scale)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _recalled_key(rec, r_total, C, r, scale):
+    """Key 1: minus robot ``r``'s weighted coverage of the recalled requirements."""
+    c = 0.0
+    for f in range(C.shape[1]):
+        c += rec[f] * C[r, f]
+    return _round(-(c / r_total) if r_total > 0 else 0.0, scale)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _spare_key(S, i, rec, C, demand, weighted, r, scale):
+    """Keys 2 and 3: robot ``r``'s capability beyond what is stated and recalled,
+    each feature counted once (2) or at the tasks' demand for it (3)."""
+    c = 0.0
+    for f in range(C.shape[1]):
+        if S[i, f] <= 0 and rec[f] <= 0:
+            c += C[r, f] * demand[f] if weighted else C[r, f]
+    return _round(c, scale)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _row_total(S, i):
+    total = 0.0
+    for f in range(S.shape[1]):
+        total += S[i, f]
+    return total
+
+
 @njit(cache=True, nogil=True)
-def _associative_rows(S, at, recall, bmu, dist, C, demand, threshold, decimals, out, start,
-                      stop):
-    """Rows ``start..stop-1`` of :func:`associative_top`; each key only while tied."""
+def associative_keys(S, at, recall, bmu, dist, C, demand, threshold, decimals):
+    """The associative method's keys, shape (queries, robots, N_KEYS); smaller is
+    better, each deciding only where the ones before tie.
+
+    Per robot: minus the weighted coverage of the stated requirements ``S``;
+    minus the coverage of the recalled ones (see :func:`_recalled`, from row
+    ``at`` of ``recall``); the capability of robots ``C`` beyond both; that
+    capability weighted by the tasks' ``demand`` for each feature; the map
+    distance ``dist[bmu]``. The first four are rounded to ``decimals``: float
+    noise is not a preference.
+    """
+    n = S.shape[0]
+    n_robots, n_features = C.shape
+    scale = 10.0 ** decimals
+    out = np.empty((n, n_robots, N_KEYS))
+    rec = np.empty(n_features)
+    for i in range(n):
+        r_total = _recalled(S, i, recall, at[i], threshold, rec)
+        s_total = _row_total(S, i)
+        for r in range(n_robots):
+            out[i, r, 0] = _stated_key(S, i, s_total, C, r, scale)
+            out[i, r, 1] = _recalled_key(rec, r_total, C, r, scale)
+            out[i, r, 2] = _spare_key(S, i, rec, C, demand, False, r, scale)
+            out[i, r, 3] = _spare_key(S, i, rec, C, demand, True, r, scale)
+            out[i, r, 4] = dist[bmu[i], r]
+    return out
+
+
+@njit(cache=True, nogil=True)
+def _top_rows(S, at, recall, bmu, dist, C, demand, threshold, scale, out, start, stop):
+    """Rows ``start..stop-1`` of :func:`associative_top`: each key only for the
+    robots the keys before it leave tied."""
     n_robots, n_features = C.shape
     key = np.empty(n_robots)
     alive = np.empty(n_robots, dtype=np.bool_)
-    rec = np.empty(n_features)
+    rec = np.zeros(n_features)
     for i in range(start, stop):
         alive[:] = True
-        total = 0.0
-        for f in range(n_features):
-            total += S[i, f]
-        for r in range(n_robots):  # 1: coverage of the stated requirements
-            c = 0.0
-            for f in range(n_features):
-                c += S[i, f] * C[r, f]
-            key[r] = _round(-(c / total) if total > 0 else 0.0, decimals)
+        s_total = _row_total(S, i)
+        for r in range(n_robots):
+            key[r] = _stated_key(S, i, s_total, C, r, scale)
         if _keep_best(key, alive) > 1:
-            a = at[i]
-            rec_total = 0.0
-            for f in range(n_features):
-                v = recall[a, f]
-                rec[f] = min(v, 1.0) if S[i, f] <= 0 and v >= threshold else 0.0
-                rec_total += rec[f]
-            for r in range(n_robots):  # 2: coverage of the recalled requirements
-                c = 0.0
-                for f in range(n_features):
-                    c += rec[f] * C[r, f]
-                key[r] = _round(-(c / rec_total) if rec_total > 0 else 0.0, decimals)
+            r_total = _recalled(S, i, recall, at[i], threshold, rec)  # only for a tie
+            for r in range(n_robots):
+                if alive[r]:
+                    key[r] = _recalled_key(rec, r_total, C, r, scale)
             if _keep_best(key, alive) > 1:
-                for r in range(n_robots):  # 3: capability beyond both
-                    c = 0.0
-                    for f in range(n_features):
-                        if S[i, f] <= 0 and rec[f] <= 0:
-                            c += C[r, f]
-                    key[r] = _round(c, decimals)
+                for r in range(n_robots):
+                    if alive[r]:
+                        key[r] = _spare_key(S, i, rec, C, demand, False, r, scale)
                 if _keep_best(key, alive) > 1:
-                    for r in range(n_robots):  # 4: the demand for what is beyond
-                        c = 0.0
-                        for f in range(n_features):
-                            if S[i, f] <= 0 and rec[f] <= 0:
-                                c += C[r, f] * demand[f]
-                        key[r] = _round(c, decimals)
+                    for r in range(n_robots):
+                        if alive[r]:
+                            key[r] = _spare_key(S, i, rec, C, demand, True, r, scale)
                     if _keep_best(key, alive) > 1:
-                        for r in range(n_robots):  # 5: the map distance
+                        for r in range(n_robots):
                             key[r] = dist[bmu[i], r]
                         _keep_best(key, alive)
         for r in range(n_robots):
@@ -346,19 +415,13 @@ def _associative_rows(S, at, recall, bmu, dist, C, demand, threshold, decimals, 
 
 @njit(cache=True, nogil=True, parallel=True)
 def associative_top(S, at, recall, bmu, dist, C, demand, threshold, decimals):
-    """The associative method's robot for each query (see ``socm.allocation``).
-
-    Keys, smallest first, each only where the ones before tie: minus the
-    weighted coverage of the stated requirements ``S``; minus the coverage of
-    the recalled ones (features ``S`` leaves out, weighted by their share
-    ``recall[at]`` where it reaches ``threshold``); the capability of robots ``C`` beyond both; that
-    capability weighted by the tasks' ``demand`` for each feature; the map
-    distance ``dist[bmu]``. Keys are rounded to ``decimals``; full ties go
-    to the lowest robot index.
-    """
+    """The first robot by :func:`associative_keys` for each query, computing each key
+    only for the robots still tied; full ties go to the lowest robot index. The
+    keys are computed by the same code, so the answer is always the first of
+    ``lexsort`` over :func:`associative_keys`."""
     n = S.shape[0]
     out = np.empty(n, dtype=np.int64)
     for blk in prange((n + _BLOCK - 1) // _BLOCK):
-        _associative_rows(S, at, recall, bmu, dist, C, demand, threshold, 10.0 ** decimals,
-                          out, blk * _BLOCK, min(n, (blk + 1) * _BLOCK))
+        _top_rows(S, at, recall, bmu, dist, C, demand, threshold, 10.0 ** decimals, out,
+                  blk * _BLOCK, min(n, (blk + 1) * _BLOCK))
     return out

@@ -34,7 +34,6 @@ __all__ = [
     "BatchAllocation",
     "coverage_of",
     "demand_of",
-    "excess",
     "rank_associative",
     "recalled_requirements",
     "split_coverage",
@@ -63,24 +62,18 @@ def coverage_of(R: np.ndarray, C: np.ndarray) -> np.ndarray:
     return np.divide(R @ C.T, total, out=np.zeros((len(R), len(C))), where=total > 0)
 
 
-def recalled_requirements(stated: np.ndarray, recall: np.ndarray) -> np.ndarray:
+def recalled_requirements(stated: np.ndarray, shares: np.ndarray, floor: float = RECALL_FLOOR
+                          ) -> np.ndarray:
     """Requirements recalled for each query: every feature it leaves out, weighted by
-    the share of its BMU's neighbourhood that requires it (``recall`` rows).
+    its share (for a requirement-only query, the share of the BMU's neighbourhood
+    that requires it) where that reaches ``floor``.
 
     The weight is continuous in the share on purpose: a cut-off such as "most
     of the neighbourhood" flips features in and out between maps trained with
-    different seeds, and with them the robot chosen.
+    different seeds, and with them the robot chosen. The same rule as the
+    compiled ``_kernels._recalled``.
     """
-    return np.where((stated <= 0) & (recall >= RECALL_FLOOR), np.minimum(recall, 1.0), 0.0)
-
-
-def excess(requirements: np.ndarray, C: np.ndarray, value: np.ndarray | None = None
-           ) -> np.ndarray:
-    """Capability each robot has beyond the requirements (rows x robots), each
-    feature counted at ``value`` (1 by default; the tasks' demand for it in the
-    associative ranking's fourth key)."""
-    Cv = C if value is None else C * value
-    return Cv.sum(axis=1)[None, :] - (requirements > 0) @ Cv.T
+    return np.where((stated <= 0) & (shares >= floor), shares, 0.0)
 
 
 def demand_of(R: np.ndarray) -> np.ndarray:
@@ -88,15 +81,12 @@ def demand_of(R: np.ndarray) -> np.ndarray:
     return R.mean(axis=0) if len(R) else np.zeros(R.shape[1])
 
 
-def rank_associative(stated_cov: np.ndarray, recalled_cov: np.ndarray, spare: np.ndarray,
-                     spare_demand: np.ndarray, distance: np.ndarray) -> np.ndarray:
-    """Robot order per query: stated coverage, then recalled coverage (both
-    descending), then spare capability and then the tasks' demand for it (both
-    ascending: the closest fit first, and of equal fits the one whose spare
-    capability the other tasks need least, which leaves in-demand robots free),
-    then map distance (ascending); full ties keep robot order."""
-    keys = [np.round(k, DECIMALS) for k in (-stated_cov, -recalled_cov, spare, spare_demand)]
-    return np.lexsort((distance, *keys[::-1]), axis=-1)
+def rank_associative(keys: np.ndarray) -> np.ndarray:
+    """Robot order per query from the associative keys (queries x robots x keys, as
+    ``_kernels.associative_keys`` computes them): smallest first, the first key
+    deciding, each later one only between robots the earlier ones tie; full
+    ties keep robot order."""
+    return np.lexsort(np.moveaxis(keys, -1, 0)[::-1], axis=-1)
 
 
 @dataclass(frozen=True)

@@ -19,7 +19,6 @@ from .allocation import (
     BatchAllocation,
     coverage_of,
     demand_of,
-    excess,
     rank_associative,
     recalled_requirements,
     split_coverage,
@@ -207,25 +206,35 @@ class SOCM:
         x = np.concatenate([np.zeros(len(scn.tasks)), attribute_code(scn, weights)])
         return {"requires": weights}, x, weights
 
-    def _rank(self, method: str, bmu: np.ndarray, stated: np.ndarray,
-              recalled: np.ndarray) -> np.ndarray:
-        """Robot order (queries x robots) for one method."""
-        distance = self._robot_distances[bmu]
-        if method == "domain":
-            return np.argsort(distance, axis=1, kind="stable")
-        C = self._capabilities
-        asked = stated + recalled
-        return rank_associative(coverage_of(stated, C), coverage_of(recalled, C),
-                                excess(asked, C), excess(asked, C, self._demand), distance)
+    def _recall_source(self, bmu: np.ndarray, tasks: np.ndarray | None):
+        """Where each query recalls from: rows of a share table, and the floor.
+
+        A learned task or its bare symbol recalls the task's learned requirements
+        (a whole task states them all, so it recalls nothing); a requirement-only
+        query recalls from its BMU's neighbourhood.
+        """
+        if tasks is not None:
+            return tasks, self._requirements, 0.0
+        return bmu, self._recall, RECALL_FLOOR
 
     def _recalled(self, bmu: np.ndarray, stated: np.ndarray,
                   tasks: np.ndarray | None = None) -> np.ndarray:
-        """Recalled requirement rows. A learned task or its bare symbol recalls the
-        task's learned requirements, less those stated (a whole task states them
-        all); a requirement-only query recalls from its BMU's neighbourhood."""
-        if tasks is not None:
-            return np.where(stated > 0, 0.0, self._requirements[tasks])
-        return recalled_requirements(stated, self._recall[bmu])
+        """Recalled requirement rows (see :meth:`_recall_source`)."""
+        at, table, floor = self._recall_source(bmu, tasks)
+        return recalled_requirements(stated, table[at], floor)
+
+    def _kernel_args(self, bmu: np.ndarray, stated: np.ndarray, tasks: np.ndarray | None):
+        at, table, floor = self._recall_source(bmu, tasks)
+        return (np.ascontiguousarray(stated), at, table, bmu, self._robot_distances,
+                self._capabilities, self._demand, floor, DECIMALS)
+
+    def _rank(self, method: str, bmu: np.ndarray, stated: np.ndarray,
+              tasks: np.ndarray | None) -> np.ndarray:
+        """Robot order (queries x robots) for one method."""
+        if method == "domain":
+            return np.argsort(self._robot_distances[bmu], axis=1, kind="stable")
+        return rank_associative(_kernels.associative_keys(*self._kernel_args(bmu, stated,
+                                                                                tasks)))
 
     def allocate(self, task: str | None = None, symbol: str | None = None,
                  requires: Iterable[str] | Mapping[str, float] | None = None,
@@ -259,7 +268,7 @@ class SOCM:
         tasks = None if kind == "requires" else np.array([task_index(scn, task or symbol)])
         recalled_row = (self._recalled(np.array([bmu]), stated, tasks)
                         if method == "associative" or kind == "symbol" else np.zeros_like(stated))
-        order = self._rank(method, np.array([bmu]), stated, recalled_row)[0]
+        order = self._rank(method, np.array([bmu]), stated, tasks)[0]
         names = scn.feature_names
         recalled = {names[f]: float(recalled_row[0, f]) for f in np.flatnonzero(recalled_row[0])}
         requirements = given or recalled
@@ -330,16 +339,10 @@ class SOCM:
         method : {"associative", "domain"}
             As for :meth:`allocate`; both give the same robots as looping it.
         """
-        kind, idx, stated, bmu = self._batch(requires, task, symbol, method)
+        idx, stated, bmu = self._batch(requires, task, symbol, method)
         if method == "domain":
             return BatchAllocation(robot=self.domains_[bmu], bmu=bmu)
-
-        # Tasks and symbols recall their learned requirements; others, the map's.
-        at, recall, threshold = ((idx, self._requirements, 0.0) if idx is not None
-                                 else (bmu, self._recall, RECALL_FLOOR))
-        robot = _kernels.associative_top(np.ascontiguousarray(stated), at, recall, bmu,
-                                         self._robot_distances, self._capabilities, self._demand,
-                                         threshold, DECIMALS)
+        robot = _kernels.associative_top(*self._kernel_args(bmu, stated, idx))
         return BatchAllocation(robot=robot, bmu=bmu)
 
     def rank_many(self, requires=None, task: Sequence[str] | None = None,
@@ -347,13 +350,12 @@ class SOCM:
                   ) -> np.ndarray:
         """Every robot, best first, for each query: shape (n, robots); the
         ``ranking`` of :meth:`allocate` as indices."""
-        kind, idx, stated, bmu = self._batch(requires, task, symbol, method)
-        recalled = (self._recalled(bmu, stated, idx) if method == "associative"
-                    else np.zeros_like(stated))
-        return self._rank(method, bmu, stated, recalled)
+        idx, stated, bmu = self._batch(requires, task, symbol, method)
+        return self._rank(method, bmu, stated, idx)
 
     def _batch(self, requires, task, symbol, method):
-        """Validated batch queries: kind, task indices, stated rows, BMUs."""
+        """Validated batch queries: task indices (None for requirements), stated
+        rows, BMUs."""
         self._check_fitted()
         _check_choice("method", method, METHODS)
         scn = self.scenario_
@@ -368,13 +370,13 @@ class SOCM:
                 row = int(np.flatnonzero(bmu < 0)[0])
                 raise InputError(f"requires row {row} is all zeros: a query needs at least "
                                  "one feature")
-            return "requires", None, stated, bmu
+            return None, stated, bmu
         idx = np.array([task_index(scn, t) for t in (task if task is not None else symbol)],
                        dtype=np.int64)
         if task is not None:
-            return "task", idx, self._requirements[idx], self._best_units(self._task_inputs[idx])
+            return idx, self._requirements[idx], self._best_units(self._task_inputs[idx])
         symbols = np.eye(len(scn.tasks), self._wT.shape[0])[idx]
-        return "symbol", idx, np.zeros((len(idx), len(scn.features))), self._best_units(symbols)
+        return idx, np.zeros((len(idx), len(scn.features))), self._best_units(symbols)
 
     def _requirement_rows(self, requires) -> np.ndarray:
         scn = self.scenario_

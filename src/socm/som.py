@@ -22,8 +22,6 @@ __all__ = [
     "NotFittedError",
     "SelfOrganizingMap",
     "lattice_shape",
-    "learning_rate",
-    "neighborhood",
     "sigma",
     "tau1",
 ]
@@ -49,22 +47,6 @@ def tau1(iterations: int, sigma0: float) -> float:
 def sigma(n, iterations: int, sigma0: float):
     """Neighbourhood radius ``sigma(n) = sigma0 exp(-n / tau1)`` (eq. 6)."""
     return sigma0 * np.exp(-np.asarray(n, dtype=float) / tau1(iterations, sigma0))
-
-
-def learning_rate(n, iterations: int, eta0: float):
-    """Learning rate ``eta(n) = eta0 exp(-n / tau2)`` with ``tau2 = N`` (eq. 9)."""
-    return eta0 * np.exp(-np.asarray(n, dtype=float) / iterations)
-
-
-def neighborhood(rows: int, cols: int, bmu: tuple[int, int], radius: float) -> np.ndarray:
-    """Gaussian neighbourhood ``h = exp(-d^2 / (2 sigma^2))`` on the lattice (eqs. 4-5).
-
-    ``d^2 = ||r_j - r_i||^2`` is the squared distance between unit positions
-    (row, column) and the BMU's position.
-    """
-    r, c = np.indices((rows, cols))
-    d2 = (r - bmu[0]) ** 2 + (c - bmu[1]) ** 2  # eq. 5
-    return np.exp(-d2 / (2.0 * radius**2))  # eq. 4
 
 
 class NotFittedError(ValueError, AttributeError):
@@ -281,7 +263,9 @@ class SelfOrganizingMap:
             return self._fit_batch(X, weights, progress)
         rows, cols = weights.shape[:2]
         N = self.iterations
-        wT = np.ascontiguousarray(weights.reshape(rows * cols, n_features).T)
+        # A copy, always: for one feature the transpose is already contiguous, and the
+        # caller's initial_weights would be trained in place.
+        wT = np.array(weights.reshape(rows * cols, n_features).T, order="C")
         interval = self.qe_interval
         qe = np.empty(math.ceil(N / interval) if interval else 0)
         order = np.ascontiguousarray(drawn, dtype=np.int64)
