@@ -2,15 +2,19 @@
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
+from numpy.testing import assert_array_equal
 
 import socm
-from socm import SOCM, Ensemble, InputError
+from socm import SOCM, Ensemble, InputError, ModelFileError, NotFittedError, load_model
+from socm.cli import main
+from socm.dispatch import dispatch
 from socm.encoding import task_inputs
-from socm.ensemble import _member_seeds
 
 NOVEL = ["Fast", "Battery >3h", "Aquatic"]
 
@@ -21,7 +25,7 @@ def paper32():
 
 
 def test_members_are_the_socms_of_their_seeds(paper32):
-    seeds = _member_seeds(0, 32)
+    seeds = [int(s.generate_state(1)[0]) for s in np.random.SeedSequence(0).spawn(32)]
     assert paper32.seeds_ == seeds and len(set(seeds)) == 32
     alone = SOCM(random_state=seeds[5]).fit("paper")
     assert np.array_equal(paper32.members_[5].map_.weights_, alone.map_.weights_)
@@ -117,17 +121,33 @@ def test_bootstrap_resamples_tasks_per_map():
     first = SOCM(random_state=e.seeds_[0]).make_map(e.scenario_).fit(X[e.samples_[0]])
     assert np.array_equal(first.weights_, e.members_[0].map_.weights_)
     assert len(e.members_[0].labels_) == 64  # every unit still labelled with a task
+    # The resample is not drawn from the stream that gave the map its initial weights.
+    for seed, sample in zip(e.seeds_, e.samples_, strict=True):
+        assert not np.array_equal(sample, np.random.default_rng(seed).integers(0, 10, 10))
+
+
+class _Map:
+    def __init__(self, qe, te):
+        self.qe, self.te = qe, te
+
+    def quantization_error(self, X):
+        return self.qe
+
+    def topographic_error(self, X):
+        return self.te
 
 
 def test_keep_the_best_maps_by_qe_and_te_ranks():
-    full = Ensemble(8, random_state=5).fit("paper")
-    kept = Ensemble(8, keep=3, random_state=5).fit("paper")
-    X = task_inputs(full.scenario_)
-    qe = np.array([m.map_.quantization_error(X) for m in full.members_])
-    te = np.array([m.map_.topographic_error(X) for m in full.members_])
-    rank = np.argsort(np.argsort(qe, kind="stable")) + np.argsort(np.argsort(te, kind="stable"))
-    expected = sorted(np.argsort(rank, kind="stable")[:3].tolist())
-    assert kept.seeds_ == [full.seeds_[i] for i in expected]
+    e = Ensemble(4, keep=2, random_state=5).fit("paper")  # keeps 2 of 4 real maps
+    assert len(e.members_) == len(e.seeds_) == 2
+    # Four stand-in maps: QE ranks 3 0 2 1 and TE ranks 3 2 0 1 sum to 6 2 2 2, so
+    # maps 1 and 2 are kept (the tie with map 3 goes to the earlier map).
+    maps = [(0.5, 0.3), (0.1, 0.2), (0.3, 0.0), (0.2, 0.1)]
+    e.members_ = [SimpleNamespace(map_=_Map(q, t), _task_inputs=None) for q, t in maps]
+    e.seeds_, e.samples_ = [10, 11, 12, 13], [None] * 4
+    e._keep_best()
+    assert e.seeds_ == [11, 12]
+    assert [m.map_.qe for m in e.members_] == [0.1, 0.3]
 
 
 def test_bad_parameters_are_clear():
@@ -144,16 +164,51 @@ def test_file_round_trip_and_bytes(tmp_path, paper32):
     paper32.save(a)
     paper32.save(b)
     assert a.read_bytes() == b.read_bytes()
-    loaded = SOCM.load(a)
-    assert isinstance(loaded, Ensemble) and loaded.seeds_ == paper32.seeds_
+    loaded = Ensemble.load(a)
+    assert isinstance(load_model(a), Ensemble) and loaded.seeds_ == paper32.seeds_
     for x, y in zip(loaded.members_, paper32.members_, strict=True):
         assert np.array_equal(x.map_.weights_, y.map_.weights_)
         assert np.array_equal(x.domains_, y.domains_)
     assert loaded.allocate(symbol="Stairs").to_dict() == paper32.allocate(symbol="Stairs").to_dict()
     boot = Ensemble(3, bootstrap=True, keep=2, random_state=2).fit("paper")
     boot.save(tmp_path / "boot.npz")
-    back = SOCM.load(tmp_path / "boot.npz")
+    back = Ensemble.load(tmp_path / "boot.npz")
     assert back.bootstrap and [list(s) for s in back.samples_] == [list(s) for s in boot.samples_]
+
+
+def test_each_kind_of_model_loads_as_itself(tmp_path, paper32):
+    paper32.save(tmp_path / "e.npz")
+    SOCM(random_state=0).fit("paper").save(tmp_path / "m.npz")
+    assert isinstance(load_model(tmp_path / "m.npz"), SOCM)
+    with pytest.raises(ModelFileError, match=r"e\.npz: holds an ensemble of maps; read it with "
+                       r"socm\.Ensemble\.load or socm\.load_model"):
+        SOCM.load(tmp_path / "e.npz")
+    with pytest.raises(ModelFileError, match=r"m\.npz: holds a single map; read it with "
+                       r"socm\.SOCM\.load or socm\.load_model"):
+        Ensemble.load(tmp_path / "m.npz")
+
+
+def test_consensus_ranking_and_dispatch(paper32, tmp_path, capsys):
+    rng = np.random.default_rng(1)
+    R = (rng.random((200, 13)) < 0.3).astype(float)
+    R[R.sum(axis=1) == 0, 0] = 1.0
+    ranks = paper32.rank_many(requires=R)
+    assert_array_equal(ranks[:, 0], paper32.allocate_many(requires=R)[0])
+    assert all(sorted(row) == [0, 1, 2] for row in ranks.tolist())
+    # The paper's batch: as for a single map (README), by consensus.
+    d = dispatch(paper32, ["Door", "Stairs", {"requires": NOVEL}])
+    assert [(a["task"], a["robot"]) for a in d.assignments] == [
+        ("Door", "Robot #2"), ("Stairs", "Robot #1"), ("Fast+Battery >3h+Aquatic", "Robot #3")]
+    paper32.save(tmp_path / "e.npz")
+    (tmp_path / "t.yaml").write_text("tasks: [Door, Stairs]\n", encoding="utf-8")
+    assert main(["dispatch", str(tmp_path / "e.npz"), str(tmp_path / "t.yaml"), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert [a["robot"] for a in out["assignments"]] == ["Robot #2", "Robot #1"]
+
+
+def test_an_unfitted_ensemble_says_so():
+    with pytest.raises(NotFittedError, match="this Ensemble is not fitted yet; call fit first"):
+        Ensemble(2).allocate(task="Door")
 
 
 def test_dask_cluster_gives_the_local_result():
@@ -168,8 +223,9 @@ def test_dask_cluster_gives_the_local_result():
     assert remote.allocate(task="Door").to_dict() == local.allocate(task="Door").to_dict()
 
 
-def test_unreachable_scheduler_is_one_clear_error():
+def test_unreachable_scheduler_is_one_clear_error(monkeypatch):
     pytest.importorskip("distributed")
+    monkeypatch.setattr(socm.ensemble, "SCHEDULER_TIMEOUT", "0.5s")
     with pytest.raises(InputError, match="cannot reach the Dask scheduler at tcp://127.0.0.1:9"):
         Ensemble(2, scheduler="tcp://127.0.0.1:9").fit("paper")
 

@@ -14,6 +14,7 @@ from .dispatch import Dispatch
 from .ensemble import Ensemble, EnsembleAllocation
 from .errors import InputError, ModelFileError, ScenarioError
 from .model import SOCM
+from .modelfile import load_model
 from .scenario import Feature, Robot, Scenario, ScenarioWarning, Task, load_scenario
 from .som import NotFittedError, SelfOrganizingMap, lattice_shape
 
@@ -35,6 +36,7 @@ __all__ = [
     "SelfOrganizingMap",
     "Task",
     "lattice_shape",
+    "load_model",
     "load_scenario",
 ]
 __version__ = "0.1.0"

@@ -26,6 +26,7 @@ from .encoding import capability_matrix, requirement_matrix
 from .errors import InputError
 from .generate import generate_scenario
 from .model import SOCM
+from .modelfile import load_model
 from .outputs import atomic_path, check_output_dir, check_output_path
 from .scenario import BUILTIN, load_scenario
 
@@ -343,7 +344,7 @@ def allocate_cmd(
     query = _query(task, symbol, requires)
     if max_team is not None and policy is not Policy.coalition:
         raise InputError("--max-team goes with --policy coalition")
-    model = SOCM.load(model_file)  # a single map, or an ensemble that votes
+    model = load_model(model_file)  # a single map, or an ensemble that votes
     result = model.allocate(**query, method=method.value, policy=policy.value,
                             max_team=3 if max_team is None else max_team)
     if as_json:
@@ -396,7 +397,7 @@ def show_cmd(
     check_output_path(output)
     given = any(v is not None for v in (task, symbol, requires))
     query = _query(task, symbol, requires) if given else None
-    model = SOCM.load(model_file)
+    model = load_model(model_file)
     title = f"{model.scenario_.name}: contextual map and robot domains"
     if hasattr(model, "members_"):  # an ensemble: draw its first map
         model, title = model.members_[0], f"{title} (map 1 of {len(model.members_)})"
@@ -425,7 +426,7 @@ def dispatch_cmd(
     """Dispatch a list of tasks to the robots, one task per robot; the rest wait."""
     from .dispatch import dispatch, load_tasks
 
-    model = SOCM.load(model_file)
+    model = load_model(model_file)
     result = dispatch(model, load_tasks(tasks_file, model.scenario_), optimal=optimal,
                       method=method.value)
     if as_json:

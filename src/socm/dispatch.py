@@ -30,7 +30,7 @@ import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from pydantic import (
@@ -49,6 +49,9 @@ from .baselines import hungarian, sequential
 from .encoding import attribute_code, capability_matrix, task_index
 from .errors import InputError, ScenarioError, suggest
 from .model import SOCM
+
+if TYPE_CHECKING:
+    from .ensemble import Ensemble
 from .scenario import (
     Name,
     Requirements,
@@ -264,14 +267,15 @@ def _label(query: dict) -> str:
     return "+".join(value)
 
 
-def dispatch(model: SOCM, queries: Sequence[dict | str], optimal: bool = False,
+def dispatch(model: SOCM | Ensemble, queries: Sequence[dict | str], optimal: bool = False,
              method: str = "associative") -> Dispatch:
     """Dispatch ``queries`` to the robots of a fitted ``model``, one task per robot.
 
     Parameters
     ----------
-    model : SOCM
-        A fitted model.
+    model : SOCM or Ensemble
+        A fitted model; an ensemble ranks by consensus (see
+        :meth:`Ensemble.rank_many`).
     queries : list of dict (or str)
         ``{"task": id}``, ``{"symbol": id}`` or ``{"requires": features}``
         (a list of names or a mapping name -> weight), as :func:`load_tasks`

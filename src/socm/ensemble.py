@@ -25,8 +25,12 @@ from .allocation import Allocation
 from .errors import InputError
 from .model import SOCM
 from .scenario import Scenario, load_scenario
+from .som import _not_fitted
 
 __all__ = ["Ensemble", "EnsembleAllocation"]
+
+#: How long to wait for a Dask scheduler to answer before saying it cannot be reached.
+SCHEDULER_TIMEOUT = "5s"
 
 
 @dataclass(frozen=True)
@@ -58,9 +62,9 @@ class EnsembleAllocation:
                 "alternatives": self.alternatives, "maps": self.maps}
 
 
-def _member_seeds(random_state, n: int) -> list[int]:
-    """Independent integer seeds for the members, from one seed."""
-    return [int(s.generate_state(1)[0]) for s in np.random.SeedSequence(random_state).spawn(n)]
+def _member_streams(random_state, n: int) -> list[np.random.SeedSequence]:
+    """One independent seed sequence per member, from one seed."""
+    return np.random.SeedSequence(random_state).spawn(n)
 
 
 def _fit_member(scenario: Scenario, params: dict, seed: int, sample) -> SOCM:
@@ -126,11 +130,13 @@ class Ensemble:
         """Train the members (threads, or the Dask cluster) and keep the best."""
         self._check()
         scenario = load_scenario(scenario)
-        seeds = _member_seeds(self.random_state, self.n_maps)
+        streams = _member_streams(self.random_state, self.n_maps)
+        seeds = [int(s.generate_state(1)[0]) for s in streams]  # each map's random_state
         samples = [None] * self.n_maps
-        if self.bootstrap:
+        if self.bootstrap:  # from a child of the member's stream: not its map's draws
             n = len(scenario.tasks)
-            samples = [np.random.default_rng(s).integers(0, n, size=n) for s in seeds]
+            samples = [np.random.default_rng(s.spawn(1)[0]).integers(0, n, size=n)
+                       for s in streams]
         if self.scheduler:
             results = _train_on_cluster(self.scheduler, scenario, self.params, seeds, samples)
             members = [SOCM.from_weights(scenario, w, q, **self.params, random_state=s)
@@ -168,7 +174,7 @@ class Ensemble:
 
     def _check_fitted(self) -> None:
         if not hasattr(self, "members_"):
-            raise InputError("this Ensemble is not fitted yet; call fit first")
+            raise _not_fitted("this Ensemble is not fitted yet; call fit first")
 
     def allocate(self, **query) -> EnsembleAllocation:
         """Every map allocates the query (same arguments as :meth:`SOCM.allocate`);
@@ -196,6 +202,28 @@ class Ensemble:
         robot = np.argmax(counts, axis=1)
         return robot, counts[np.arange(len(robot)), robot] / len(votes)
 
+    def rank_many(self, method: str = "associative", **queries) -> np.ndarray:
+        """Every robot, consensus first, for each query: shape (n, robots).
+
+        Robots by their share of the maps that put them first (ties: the robot
+        listed first, so column 0 is :meth:`allocate_many`'s robot); the robots
+        no map puts first, by their mean place in the maps' rankings (same
+        arguments as :meth:`SOCM.rank_many`).
+        """
+        self._check_fitted()
+        ranks = np.stack([m.rank_many(**queries, method=method) for m in self.members_])
+        k, n, n_robots = ranks.shape
+        votes = np.zeros((n, n_robots), dtype=np.int64)
+        np.add.at(votes, (np.broadcast_to(np.arange(n), (k, n)), ranks[:, :, 0]), 1)
+        place = np.argsort(ranks, axis=2).mean(axis=0)
+        then = np.where(votes > 0, np.arange(n_robots), place)
+        return np.lexsort((then, -votes), axis=-1)
+
+    def query_vector(self, **query):
+        """:meth:`SOCM.query_vector` (the members share the scenario)."""
+        self._check_fitted()
+        return self.members_[0].query_vector(**query)
+
     # -- files ------------------------------------------------------------------------
     def save(self, path: str | Path) -> None:
         """Write every member to one ``.npz`` file (no pickle)."""
@@ -203,15 +231,23 @@ class Ensemble:
 
         save_model(self, path)
 
+    @classmethod
+    def load(cls, path: str | Path) -> Ensemble:
+        """Read an ensemble written by :meth:`save` (a single map's file: see
+        :func:`socm.load_model`)."""
+        from .modelfile import load_as
+
+        return load_as(path, cls)
+
 
 def _train_on_cluster(address: str, scenario: Scenario, params: dict, seeds, samples):
     try:
         from distributed import Client
     except ImportError:
-        raise InputError("--scheduler needs dask.distributed: pip install 'dask[distributed]'"
+        raise InputError("--scheduler needs dask.distributed: pip install 'socm[cluster]'"
                          ) from None
     try:
-        client = Client(address, timeout="5s")
+        client = Client(address, timeout=SCHEDULER_TIMEOUT)
     except (OSError, TimeoutError) as exc:
         raise InputError(f"cannot reach the Dask scheduler at {address} ({exc})") from None
     with client:

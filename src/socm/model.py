@@ -37,7 +37,7 @@ from .encoding import (
 )
 from .errors import InputError
 from .scenario import Scenario, load_scenario
-from .som import NotFittedError, SelfOrganizingMap, lattice_shape
+from .som import SelfOrganizingMap, _not_fitted, lattice_shape
 from .teams import smallest_team
 
 __all__ = ["SOCM"]
@@ -174,7 +174,7 @@ class SOCM:
 
     def _check_fitted(self) -> None:
         if not hasattr(self, "map_"):
-            raise NotFittedError("this SOCM is not fitted yet; call fit first")
+            raise _not_fitted("this SOCM is not fitted yet; call fit first")
 
     def _best_units(self, Q: np.ndarray, attributes_only: bool = False) -> np.ndarray:
         wT = self._wT[len(self.scenario_.tasks):] if attributes_only else self._wT
@@ -403,10 +403,11 @@ class SOCM:
 
     @classmethod
     def load(cls, path: str | Path) -> SOCM:
-        """Read a model written by :meth:`save`."""
-        from .modelfile import load_model
+        """Read a model written by :meth:`save` (an ensemble file: see
+        :func:`socm.load_model`)."""
+        from .modelfile import load_as
 
-        return load_model(path)
+        return load_as(path, cls)
 
 
 def _check_choice(name: str, value, choices: tuple[str, ...]) -> None:

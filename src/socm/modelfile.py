@@ -22,7 +22,7 @@ from .errors import InputError, ModelFileError, ScenarioError
 from .outputs import atomic_path
 from .scenario import ScenarioWarning, validate_scenario
 
-__all__ = ["FORMAT", "VERSION", "load_model", "save_model"]
+__all__ = ["FORMAT", "VERSION", "load_as", "load_model", "save_model"]
 
 FORMAT = "socm-model"
 ENSEMBLE_FORMAT = "socm-ensemble"
@@ -74,19 +74,41 @@ def _read_members(path: Path) -> dict[str, np.ndarray]:
             if missing:
                 raise ModelFileError(f"{path}: damaged socm model file (missing "
                                      f"{', '.join(missing)})")
+            for m in wanted:
+                _check_header(path, data.zip, m)
             return {m: data[m] for m in wanted}
     except ModelFileError:
         raise
     except FileNotFoundError:
         raise ModelFileError(f"{path}: no such model file") from None
+    except MemoryError:
+        raise ModelFileError(f"{path}: too large to load as a socm model file") from None
     except (OSError, ValueError, EOFError, NotImplementedError, zipfile.BadZipFile, KeyError,
             zlib.error) as exc:
         reason = str(exc).splitlines()[0] if str(exc) else exc.__class__.__name__
         raise ModelFileError(f"{path}: not a readable socm model file ({reason})") from None
 
 
+def _check_header(path: Path, archive: zipfile.ZipFile, member: str) -> None:
+    """Refuse a member whose header claims more data than the archive holds for it,
+    before anything is allocated for it (a crafted header could ask for terabytes)."""
+    info = archive.getinfo(f"{member}.npy")
+    with archive.open(info) as fh:
+        version = np.lib.format.read_magic(fh)
+        if version not in ((1, 0), (2, 0)):
+            raise ModelFileError(f"{path}: damaged socm model file ({member}: .npy format "
+                                 f"{version} is not read here)")
+        shape, _, dtype = (np.lib.format.read_array_header_1_0(fh) if version == (1, 0)
+                           else np.lib.format.read_array_header_2_0(fh))
+        declared = int(np.prod(shape, dtype=object)) * dtype.itemsize
+        if declared != info.file_size - fh.tell():
+            raise ModelFileError(f"{path}: damaged socm model file ({member}: its header "
+                                 f"claims shape {shape}, which is not what it holds)")
+
+
 def load_model(path: str | Path):
-    """Read a model written by :func:`save_model`; a wrong file is one clear error."""
+    """Read a :class:`~socm.SOCM` or an :class:`~socm.Ensemble` written by
+    :func:`save_model`, whichever the file holds; a wrong file is one clear error."""
     from .model import SOCM
 
     path = Path(path)
@@ -108,18 +130,33 @@ def load_model(path: str | Path):
         qe_history = np.asarray(m["qe_history"], dtype=np.float64)
         if str(m["format"]) == ENSEMBLE_FORMAT:
             return _ensemble(path, m, params, scenario, weights, qe_history)
-        _check_weights(path, weights, scenario)
+        _check_weights(path, weights, scenario, params)
         return SOCM.from_weights(scenario, weights, qe_history, **params)
     except (json.JSONDecodeError, TypeError, ValueError, KeyError, ScenarioError) as exc:
         # e.g. an unknown parameter or domain mode, or non-numeric arrays
         raise ModelFileError(f"{path}: damaged socm model file ({exc})") from None
 
 
-def _check_weights(path: Path, weights: np.ndarray, scenario) -> None:
+def load_as(path: str | Path, kind: type):
+    """:func:`load_model`, refusing a file that holds the other kind of model."""
+    model = load_model(path)
+    if not isinstance(model, kind):
+        held, reader = (("an ensemble of maps", "Ensemble") if kind.__name__ == "SOCM"
+                        else ("a single map", "SOCM"))
+        raise ModelFileError(f"{path}: holds {held}; read it with socm.{reader}.load or "
+                             "socm.load_model")
+    return model
+
+
+def _check_weights(path: Path, weights: np.ndarray, scenario, params: dict) -> None:
     dim = len(scenario.tasks) + len(scenario.features)
     if weights.ndim != 3 or weights.shape[2] != dim or not np.isfinite(weights).all():
         raise ModelFileError(f"{path}: damaged socm model file (weights of shape "
                              f"{weights.shape} do not fit the scenario's {dim} dimensions)")
+    for axis, name in enumerate(("rows", "cols")):
+        if params.get(name) is not None and params[name] != weights.shape[axis]:
+            raise ModelFileError(f"{path}: damaged socm model file ({name} = {params[name]}, "
+                                 f"but the weights have {weights.shape[axis]})")
 
 
 def _ensemble(path: Path, m: dict, params: dict, scenario, weights, qe_history):
@@ -134,7 +171,7 @@ def _ensemble(path: Path, m: dict, params: dict, scenario, weights, qe_history):
     ensemble = Ensemble(n_maps=params["n_maps"], bootstrap=params["bootstrap"],
                         keep=params["keep"], random_state=params["random_state"], **member)
     for w in weights:
-        _check_weights(path, w, scenario)
+        _check_weights(path, w, scenario, member)
     ensemble.members_ = [SOCM.from_weights(scenario, w, q, **member, random_state=s)
                          for w, q, s in zip(weights, qe_history, seeds, strict=True)]
     ensemble.seeds_ = seeds
