@@ -249,7 +249,7 @@ def test_cli_ensemble_train_allocate_show(tmp_path, capsys):
     capsys.readouterr()
     assert main(["train", "paper", "-o", str(tmp_path / "x.npz"), "--keep", "3"]) == 2
     assert capsys.readouterr().err.strip() == (
-        "socm: error: --bootstrap, --keep and --scheduler go with --ensemble K")
+        "socm: error: --bootstrap, --keep, --scheduler and --jobs go with --ensemble K")
     assert main(["train", "paper", "-o", str(tmp_path / "x.npz"), "--ensemble", "2",
                  "--keep", "3"]) == 2
     assert capsys.readouterr().err.strip() == "socm: error: --keep 3 is more than --ensemble 2"

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import io
 import json
 import pathlib
 import time
@@ -473,12 +474,22 @@ def test_load_damaged_members(saved, tmp_path, member, value, fragment):
     _expect_model_file_error(path, fragment)
 
 
-def test_load_weights_of_wrong_dimension(saved, tmp_path):
-    path = _rewrite(saved, tmp_path / "dim.npz", weights=np.zeros((8, 8, 22)))
-    _expect_model_file_error(path, "weights of shape (8, 8, 22) do not fit the scenario's "
-                                   "23 dimensions")
-    path = _rewrite(saved, tmp_path / "nan.npz", weights=np.full((8, 8, 23), np.nan))
-    _expect_model_file_error(path, "damaged socm model file")
+@pytest.mark.parametrize(("weights", "reason"), [
+    (np.zeros((8, 8, 22)), "weights of shape (8, 8, 22) are not a lattice of the scenario's "
+                           "23 dimensions"),
+    (np.zeros((64, 23)), "weights of shape (64, 23) are not a lattice"),
+    (np.zeros((0, 8, 23)), "weights of shape (0, 8, 23) are not a lattice"),
+    (np.full((8, 8, 23), np.nan), "weights that are not finite numbers"),
+])
+def test_load_weights_that_are_no_lattice(saved, tmp_path, weights, reason):
+    path = _rewrite(saved, tmp_path / "w.npz", weights=weights)
+    message = _expect_model_file_error(path, f"damaged socm model file ({reason}")
+    assert message.count("damaged") == 1  # said once, not wrapped again
+
+
+def test_load_params_that_are_no_mapping(saved, tmp_path):
+    path = _rewrite(saved, tmp_path / "p.npz", params=np.array("[1, 2]"))
+    _expect_model_file_error(path, "damaged socm model file (params is not a mapping)")
 
 
 def test_load_missing_file_and_directory(tmp_path):
@@ -522,3 +533,26 @@ def test_loader_uses_np_load_without_pickle(saved, monkeypatch):
     monkeypatch.setattr(np, "load", spy)
     socm.SOCM.load(saved)
     assert calls == [{"allow_pickle": False}]
+
+
+def test_a_header_claiming_more_than_the_file_holds_is_refused(saved, tmp_path):
+    # 4000^3 doubles (477 GiB) claimed, 8 bytes held: refused before any allocation.
+    path = tmp_path / "huge.npz"
+    with np.load(saved) as data:
+        arrays = {k: data[k] for k in data.files if k != "weights"}
+    np.savez(path, **arrays)
+    header = io.BytesIO()
+    np.lib.format.write_array_header_1_0(
+        header, {"descr": "<f8", "fortran_order": False, "shape": (4000, 4000, 4000)})
+    with zipfile.ZipFile(path, "a") as archive:
+        archive.writestr("weights.npy", header.getvalue() + bytes(8))  # magic included
+    _expect_model_file_error(path, "damaged socm model file (weights: its header claims "
+                             "shape (4000, 4000, 4000), which is not what it holds)")
+
+
+def test_lattice_parameters_must_match_the_weights(saved, tmp_path):
+    with np.load(saved) as data:
+        params = json.loads(str(data["params"]))
+    params["rows"] = 3
+    path = _rewrite(saved, tmp_path / "rows.npz", params=np.array(json.dumps(params)))
+    _expect_model_file_error(path, "damaged socm model file (rows = 3, but the weights have 8)")

@@ -100,15 +100,27 @@ class Domains(StrEnum):
     task = "task"
 
 
-def _above(low: float):
-    """An option callback that rejects values <= ``low`` (and inf, nan)."""
+def _number(low: float, high: float = math.inf, *, open_low: bool = False):
+    """An option callback for a finite number in [low, high] ((low, high] with
+    ``open_low``): NaN and infinities are named as such, not as out of range."""
+    interval = f"{'(' if open_low else '['}{low:g}, {high:g}]"
 
     def check(value: float) -> float:
-        if not math.isfinite(value) or value <= low:
-            raise typer.BadParameter(f"must be a finite number greater than {low}, got {value}")
+        if not math.isfinite(value):
+            raise typer.BadParameter(f"must be a finite number, got {value}")
+        if value < low or (open_low and value == low) or value > high:
+            raise typer.BadParameter(f"must be in {interval}, got {value:g}" if high < math.inf
+                                     else f"must be greater than {low:g}, got {value:g}")
         return value
 
     return check
+
+
+#: Sizes past these are typing slips, not runs this machine could hold.
+MAX_ITERATIONS = 100_000_000
+MAX_SIDE = 1_000
+MAX_MAPS = 10_000
+MAX_GENERATED = 1_000_000
 
 
 TaskOpt = Annotated[str | None, typer.Option("--task", help="A learned task id (symbol + "
@@ -181,15 +193,17 @@ def validate_cmd(source: Annotated[str, typer.Argument(help="A scenario file (or
 def generate_cmd(
     output: Annotated[Path, typer.Option("-o", "--output", help="Scenario file to write "
                                          "(.yaml, .yml or .json).")],
-    tasks: Annotated[int, typer.Option(min=1, help="Number of tasks.")],
-    features: Annotated[int, typer.Option(min=1, help="Number of features.")],
-    robots: Annotated[int, typer.Option(min=1, help="Number of robots.")],
+    tasks: Annotated[int, typer.Option(min=1, max=MAX_GENERATED, help="Number of tasks.")],
+    features: Annotated[int, typer.Option(min=1, max=MAX_GENERATED,
+                                          help="Number of features.")],
+    robots: Annotated[int, typer.Option(min=1, max=MAX_GENERATED, help="Number of robots.")],
     density: Annotated[float, typer.Option(
-        min=0.0, max=1.0, help="Probability that a task requires, or a robot has, a "
-                               "feature.")] = 0.3,
+        callback=_number(0.0, 1.0), help="Probability that a task requires, or a robot has, a "
+                                          "feature.")] = 0.3,
     overlap: Annotated[float, typer.Option(
-        min=0.0, max=1.0, help="Probability that a robot's feature is copied from a pattern "
-                               "shared by all robots (0: independent, 1: identical).")] = 0.3,
+        callback=_number(0.0, 1.0),
+        help="Probability that a robot's feature is copied from a pattern shared by all "
+             "robots (0: independent, 1: identical).")] = 0.3,
     weighted: Annotated[bool, typer.Option("--weighted", help="Weights 0.10 to 1.00 instead "
                                                               "of 1.")] = False,
     seed: Annotated[int, typer.Option(min=0, help="Seed of the generator.")] = 0,
@@ -229,20 +243,24 @@ def train_cmd(
     output: Annotated[Path, typer.Option("-o", "--output", help="Model file to write (.npz).")],
     seed: Annotated[int, typer.Option(min=0, help="Seed of the map's random generator.")] = 0,
     iterations: Annotated[int, typer.Option(
-        min=1, help="N: online iterations, or batch epochs.")] = 2000,
+        min=1, max=MAX_ITERATIONS, help="N: online iterations, or batch epochs.")] = 2000,
     sigma0: Annotated[float, typer.Option(
-        callback=_above(1.0), help="Initial neighbourhood radius (> 1).")] = 5.0,
+        callback=_number(1.0, open_low=True), help="Initial neighbourhood radius (> 1).")
+                      ] = 5.0,
     eta0: Annotated[float, typer.Option(
-        max=1.0, callback=_above(0.0), help="Initial learning rate, in (0, 1].")] = 0.1,
-    rows: Annotated[int | None, typer.Option(min=1, help="Lattice rows (default: eq. 1).")] = None,
-    cols: Annotated[int | None, typer.Option(min=1, help="Lattice columns.")] = None,
+        callback=_number(0.0, 1.0, open_low=True), help="Initial learning rate, in (0, 1].")
+                    ] = 0.1,
+    rows: Annotated[int | None, typer.Option(min=1, max=MAX_SIDE,
+                                             help="Lattice rows (default: eq. 1).")] = None,
+    cols: Annotated[int | None, typer.Option(min=1, max=MAX_SIDE, help="Lattice columns.")
+                    ] = None,
     domains: Annotated[Domains, typer.Option(help="How units are handed to robots.")
                        ] = Domains.unit,
     algorithm: Annotated[Algorithm, typer.Option(
         help="Training rule: online updates (the paper's) or Kohonen's batch map.")
                          ] = Algorithm.online,
     ensemble: Annotated[int | None, typer.Option(
-        min=1, help="Train K maps that allocate by consensus.")] = None,
+        min=1, max=MAX_MAPS, help="Train K maps that allocate by consensus.")] = None,
     bootstrap: Annotated[bool, typer.Option(
         "--bootstrap", help="With --ensemble: each map on a bootstrap resample of the tasks."
     )] = False,
@@ -250,21 +268,24 @@ def train_cmd(
         min=1, help="With --ensemble: keep the best maps by QE and TE.")] = None,
     scheduler: Annotated[str | None, typer.Option(
         help="With --ensemble: train on the Dask cluster at this address.")] = None,
-    jobs: Annotated[int, typer.Option(min=1, help="With --ensemble: threads here.")] = 2,
+    jobs: Annotated[int | None, typer.Option(
+        min=1, help="With --ensemble: threads here.  [default: 2]")] = None,
 ) -> None:
     """Train a map (or an ensemble of maps) on a scenario and save the model."""
     _model_path(output)
     if (rows is None) != (cols is None):
         raise InputError("give both --rows and --cols, or neither")
-    if ensemble is None and (bootstrap or keep is not None or scheduler is not None):
-        raise InputError("--bootstrap, --keep and --scheduler go with --ensemble K")
+    if ensemble is None and (bootstrap or keep is not None or scheduler is not None
+                             or jobs is not None):
+        raise InputError("--bootstrap, --keep, --scheduler and --jobs go with --ensemble K")
     if ensemble is not None and keep is not None and keep > ensemble:
         raise InputError(f"--keep {keep} is more than --ensemble {ensemble}")
     scn = load_scenario(scenario)
     params = dict(rows=rows, cols=cols, iterations=iterations, sigma0=sigma0, eta0=eta0,
                   domains=domains.value, algorithm=algorithm.value)
     if ensemble is not None:
-        _train_ensemble(scn, output, seed, params, ensemble, bootstrap, keep, scheduler, jobs)
+        _train_ensemble(scn, output, seed, params, ensemble, bootstrap, keep, scheduler,
+                        2 if jobs is None else jobs)
         return
     model = SOCM(**params, random_state=seed)
     som = model.make_map(scn)
@@ -544,6 +565,10 @@ def main(argv: list[str] | None = None) -> int:
         except typer.Abort:
             err.print("socm: aborted")
             return 130
+        except MemoryError:
+            err.print("socm: error: not enough memory for this run (fewer tasks or "
+                      "iterations, or a smaller lattice, would fit)")
+            return 2
         except Exception as exc:  # a bug, not bad input
             if os.environ.get("SOCM_DEBUG"):
                 traceback.print_exc()

@@ -65,6 +65,8 @@ def _read_members(path: Path) -> dict[str, np.ndarray]:
         if magic != _ZIP_MAGIC:  # not even a zip archive: say so, not numpy's pickle advice
             raise ModelFileError(f"{path}: not a socm model file (not an .npz archive)")
         with np.load(path, allow_pickle=False) as data:
+            if "format" in data.files:
+                _check_header(path, data.zip, "format")
             kind = str(data["format"]) if "format" in data.files else None
             if kind not in (FORMAT, ENSEMBLE_FORMAT):
                 raise ModelFileError(f"{path}: not a socm model file (it has no socm "
@@ -74,7 +76,7 @@ def _read_members(path: Path) -> dict[str, np.ndarray]:
             if missing:
                 raise ModelFileError(f"{path}: damaged socm model file (missing "
                                      f"{', '.join(missing)})")
-            for m in wanted:
+            for m in wanted:  # before anything is allocated for them
                 _check_header(path, data.zip, m)
             return {m: data[m] for m in wanted}
     except ModelFileError:
@@ -100,6 +102,9 @@ def _check_header(path: Path, archive: zipfile.ZipFile, member: str) -> None:
                                  f"{version} is not read here)")
         shape, _, dtype = (np.lib.format.read_array_header_1_0(fh) if version == (1, 0)
                            else np.lib.format.read_array_header_2_0(fh))
+        if dtype.hasobject:
+            raise ModelFileError(f"{path}: not a readable socm model file ({member} holds "
+                                 "Python objects, which socm never unpickles)")
         declared = int(np.prod(shape, dtype=object)) * dtype.itemsize
         if declared != info.file_size - fh.tell():
             raise ModelFileError(f"{path}: damaged socm model file ({member}: its header "
@@ -123,6 +128,8 @@ def load_model(path: str | Path):
                              f"socm (reads version {VERSION}); retrain with 'socm train'")
     try:
         params = json.loads(str(m["params"]))
+        if not isinstance(params, dict):
+            raise ModelFileError(f"{path}: damaged socm model file (params is not a mapping)")
         with warnings.catch_warnings():  # warned about when the model was trained
             warnings.simplefilter("ignore", ScenarioWarning)
             scenario = validate_scenario(json.loads(str(m["scenario"])), f"{path}:scenario")
@@ -132,6 +139,8 @@ def load_model(path: str | Path):
             return _ensemble(path, m, params, scenario, weights, qe_history)
         _check_weights(path, weights, scenario, params)
         return SOCM.from_weights(scenario, weights, qe_history, **params)
+    except ModelFileError:
+        raise
     except (json.JSONDecodeError, TypeError, ValueError, KeyError, ScenarioError) as exc:
         # e.g. an unknown parameter or domain mode, or non-numeric arrays
         raise ModelFileError(f"{path}: damaged socm model file ({exc})") from None
@@ -150,9 +159,13 @@ def load_as(path: str | Path, kind: type):
 
 def _check_weights(path: Path, weights: np.ndarray, scenario, params: dict) -> None:
     dim = len(scenario.tasks) + len(scenario.features)
-    if weights.ndim != 3 or weights.shape[2] != dim or not np.isfinite(weights).all():
+    if weights.ndim != 3 or weights.shape[2] != dim or 0 in weights.shape:
         raise ModelFileError(f"{path}: damaged socm model file (weights of shape "
-                             f"{weights.shape} do not fit the scenario's {dim} dimensions)")
+                             f"{weights.shape} are not a lattice of the scenario's {dim} "
+                             "dimensions)")
+    if not np.isfinite(weights).all():
+        raise ModelFileError(f"{path}: damaged socm model file (weights that are not "
+                             "finite numbers)")
     for axis, name in enumerate(("rows", "cols")):
         if params.get(name) is not None and params[name] != weights.shape[axis]:
             raise ModelFileError(f"{path}: damaged socm model file ({name} = {params[name]}, "
