@@ -219,7 +219,7 @@ def test_allocate_table(capsys, model_file):
     assert re.search(r"missing\s*│\s*Infrared, Pan-tilt\s*│", out)
     code, out, err = run(capsys, "allocate", str(model_file), "--requires", "Fast=0.5,Aquatic")
     assert (code, err) == (0, "")
-    assert out.startswith("allocation of requires Fast, Aquatic\n")
+    assert out.startswith("allocation of requires Fast=0.5, Aquatic\n")
     assert re.search(r"feasible\s*│\s*yes\s*│", out)
 
 
@@ -307,7 +307,7 @@ BAD_FILES = [
      "the top level must be a mapping with name, features, tasks and robots; got an empty "
      "file"),
     ("txt", "s.txt", lambda: load_scenario("paper").to_yaml(),
-     "unsupported file type '.txt': use .yaml, .yml or .json (or a built-in scenario: paper)"),
+     "unsupported file type '.txt': use .yaml, .yml or .json, or a built-in scenario: paper"),
     ("nonexistent", "nope.yaml", None, "no such file"),
 ]
 
@@ -494,6 +494,8 @@ OPTION_ERRORS = [
     ("unknown-command", ["frobnicate"], "socm: error: No such command 'frobnicate'.", None),
     ("extra-argument", ["allocate", "MODEL", "--task", "Door", "extra"],
      "socm allocate: error: Got unexpected extra argument(s) (extra)", None),
+    ("show-method-without-query", ["show", "MODEL", "-o", "fig.png", "--method", "domain"],
+     "socm: error: --method goes with a query (--task, --symbol or --requires)", None),
     ("max-team-without-coalition", ["allocate", "MODEL", "--task", "Door", "--max-team", "2"],
      "socm: error: --max-team goes with --policy coalition", None),
     ("max-team-with-refuse", ["allocate", "MODEL", "--task", "Door", "--policy", "refuse",

@@ -332,6 +332,7 @@ def test_cli_table_shows_method_policy_team_and_requirements(capsys, model_file,
     assert row(out, "team") == "Robot #2, Robot #1"
     assert row(out, "uncovered") == "-"
     assert row(out, "missing") == "Infrared, Pan-tilt"
+    assert row(out, "feasible") == "no: the robot lacks some requirements; the team covers them"
     assert row(out, "given") == ", ".join(DOOR)
     assert row(out, "recalled") == "-"
     assert "nobody has" not in out

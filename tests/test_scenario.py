@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import copy
 import json
+import re
 import warnings
 from pathlib import Path
 
@@ -12,7 +13,7 @@ import yaml
 
 from socm import InputError, Scenario, ScenarioError, ScenarioWarning, load_scenario
 from socm.errors import format_loc, suggest
-from socm.scenario import validate_scenario
+from socm.scenario import read_data, validate_scenario
 
 TASK_IDS = ["Door", "PU", "PD", "Fire-D", "Stairs", "R-S", "PTR", "PTW", "Float", "Fire-ex"]
 FEATURES = ["Infrared", "Ultrasonic", "Camera", "CO2 detector", "Pan-tilt", "Arm", "Deploy O2",
@@ -280,12 +281,49 @@ def test_unsupported_extension(tmp_path, paper):
     path = tmp_path / "s.txt"
     path.write_text(paper.to_yaml(), encoding="utf-8")
     assert _file_problem(path) == (f"{path}: unsupported file type '.txt': use .yaml, .yml "
-                                   "or .json (or a built-in scenario: paper)")
+                                   "or .json, or a built-in scenario: paper")
 
 
 def test_unknown_builtin_name():
     assert _file_problem(Path("nope")) == ("nope: unsupported file type 'nope': use .yaml, "
-                                           ".yml or .json (or a built-in scenario: paper)")
+                                           ".yml or .json, or a built-in scenario: paper")
+
+
+def test_a_builtin_name_misspelt_gets_a_suggestion():
+    assert _file_problem(Path("Paperr")).endswith("built-in scenario: paper (did you mean "
+                                                  "'paper'?)")
+
+
+def test_a_device_is_not_a_scenario_file():
+    assert _file_problem(Path("/dev/null")) == "/dev/null: not a regular file"
+
+
+@pytest.mark.parametrize(("name", "text", "message"), [
+    ("s.yaml", "name: a\nname: b\n",
+     "line 2, column 1: malformed YAML: duplicate key 'name' (first on line 1)"),
+    ("s.yaml", "robots:\n  - name: R\n    capabilities: {A: 1, A: 0.5}\n",
+     "line 3, column 26: malformed YAML: duplicate key 'A' (first on line 3)"),
+    ("s.json", '{"name": "a", "tasks": [], "name": "b"}', "malformed JSON: duplicate key 'name'"),
+])
+def test_a_key_given_twice_is_an_error(tmp_path, name, text, message):
+    path = tmp_path / name
+    path.write_text(text, encoding="utf-8")
+    assert _file_problem(path) == f"{path}: {message}"
+
+
+def test_yaml_merge_keys_still_work(tmp_path):
+    path = tmp_path / "m.yaml"
+    path.write_text("a: &x {k: 1}\nb:\n  <<: *x\n  k: 2\n", encoding="utf-8")
+    assert read_data(path) == {"a": {"k": 1}, "b": {"k": 2}}
+
+
+@pytest.mark.parametrize("bad", ["Arm, left", "Speed=fast"])
+def test_feature_names_cannot_hold_query_separators(paper, bad):
+    data = paper.to_data()
+    data["features"][5]["name"] = bad
+    with pytest.raises(ScenarioError, match=r"features\[5\]\.name: feature name '"
+                       + re.escape(bad) + "' holds ',' or '='"):
+        validate_scenario(data, "s.yaml")
 
 
 def test_missing_file(tmp_path):
@@ -305,7 +343,7 @@ def test_undecodable_file(tmp_path):
 def test_directory_instead_of_file(tmp_path):
     path = tmp_path / "dir.yaml"
     path.mkdir()
-    assert _file_problem(path).startswith(f"{path}: cannot read file (IsADirectoryError: ")
+    assert _file_problem(path) == f"{path}: is a directory, not a file"
 
 
 # -- helpers ------------------------------------------------------------------------

@@ -178,7 +178,7 @@ def validate_cmd(source: Annotated[str, typer.Argument(help="A scenario file (or
     for col in ("", "count", "details"):
         table.add_column(col)
     table.add_row("features", str(len(scn.features)),
-                  ", ".join(f"{n} {g}s" for g, n in groups.items() if n))
+                  ", ".join(f"{n} {g}{'s' * (n != 1)}" for g, n in groups.items() if n))
     table.add_row("tasks", str(len(scn.tasks)), ", ".join(
         f"{t.id} ({len(t.requires)})" for t in scn.tasks))
     table.add_row("robots", str(len(scn.robots)), ", ".join(
@@ -314,7 +314,7 @@ def train_cmd(
         ("domains", domains.value),
         ("quantization error", f"{model.map_.quantization_error(X):.4f}"),
         ("topographic error", f"{model.map_.topographic_error(X):.4f}"),
-        ("training time", f"{seconds * 1e3:.1f} ms"),
+        ("training time", f"{seconds * 1e3:.1f} ms (with loading the compiled code)"),
     ):
         table.add_row(key, value)
     out.print(table)
@@ -374,7 +374,7 @@ def allocate_cmd(
     consensus = getattr(result, "confidence", None)
     a = result if consensus is None else result.allocation
     table = Table(title=f"allocation of {next(iter(query))} "
-                        f"{', '.join(a.requirements) if requires else next(iter(query.values()))}")
+                        f"{_weights_text(a.given) if requires else next(iter(query.values()))}")
     table.add_column("")
     table.add_column("value")
     rows = [("robot", a.robot if a.robot is not None else "nobody"),
@@ -384,7 +384,8 @@ def allocate_cmd(
             ("nearest task", a.nearest_task), ("distance", f"{a.distance:.4f}"),
             ("given", _weights_text(a.given)), ("recalled", _weights_text(a.recalled)),
             ("coverage", f"{a.coverage:.4f} (best-ranked robot)"),
-            ("feasible", "yes" if a.feasible else "no: the robot lacks some requirements"),
+            ("feasible", "yes" if a.feasible else "no: the robot lacks some requirements"
+             + ("; the team covers them" if len(a.team) > 1 and not a.uncovered else "")),
             ("covered", ", ".join(a.covered) or "-"),
             ("missing", ", ".join(a.missing) or "-"),
             ("uncovered", ", ".join(a.uncovered) or "-")]
@@ -407,7 +408,9 @@ def show_cmd(
     task: TaskOpt = None,
     symbol: SymbolOpt = None,
     requires: RequiresOpt = None,
-    method: MethodOpt = Method.associative,
+    method: Annotated[Method | None, typer.Option(
+        help="With a query: how robots are ranked (as for allocate).  [default: associative]"
+    )] = None,
 ) -> None:
     """Draw the contextual map with the robot domains, and a query's BMU."""
     from . import plotting
@@ -417,6 +420,8 @@ def show_cmd(
                                  f"'{output}'", param_hint="'-o' / '--output'")
     check_output_path(output)
     given = any(v is not None for v in (task, symbol, requires))
+    if method is not None and not given:
+        raise InputError("--method goes with a query (--task, --symbol or --requires)")
     query = _query(task, symbol, requires) if given else None
     model = load_model(model_file)
     title = f"{model.scenario_.name}: contextual map and robot domains"
@@ -424,7 +429,7 @@ def show_cmd(
         model, title = model.members_[0], f"{title} (map 1 of {len(model.members_)})"
     bmu = None
     if query is not None:
-        a = model.allocate(**query, method=method.value)
+        a = model.allocate(**query, method=(method or Method.associative).value)
         bmu, title = a.bmu, f"{title}\nquery BMU {a.bmu} -> {a.robot} ({a.method})"
     fig = plotting.domains_figure(model, query_bmu=bmu, title=title)
     with atomic_path(output) as tmp:

@@ -43,10 +43,53 @@ __all__ = ["Feature", "Robot", "Scenario", "ScenarioWarning", "Task", "load_scen
 
 BUILTIN = {"paper": "paper.yaml"}
 # libyaml's safe loader and dumper where PyYAML was built with it: same results, faster.
-_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
 _DUMPER = getattr(yaml, "CSafeDumper", yaml.SafeDumper)
 
+
+class _Loader(getattr(yaml, "CSafeLoader", yaml.SafeLoader)):
+    """The safe loader, refusing a key given twice in one mapping: YAML would keep
+    the last silently, and a repeated ``tasks:`` would drop the first list."""
+
+    def construct_mapping(self, node, deep=False):
+        if isinstance(node, yaml.MappingNode):
+            first = {}
+            for key_node, _ in node.value:
+                if key_node.tag == "tag:yaml.org,2002:merge":  # `<<: *anchor`, not a key
+                    continue
+                key = self.construct_object(key_node, deep=True)
+                try:
+                    if key in first:
+                        raise yaml.constructor.ConstructorError(
+                            None, None, f"duplicate key '{key}' (first on line {first[key]})",
+                            key_node.start_mark)
+                except TypeError:  # an unhashable key: the base class says so
+                    break
+                first[key] = key_node.start_mark.line + 1
+        return super().construct_mapping(node, deep)
+
+
+def _unique_pairs(pairs: list) -> dict:
+    """``json.loads`` hook: the same refusal of a repeated key for JSON."""
+    out = {}
+    for key, value in pairs:
+        if key in out:
+            raise ScenarioError(f"malformed JSON: duplicate key '{key}'")
+        out[key] = value
+    return out
+
+
 Name = Annotated[str, StringConstraints(strip_whitespace=True, min_length=1), Field(strict=True)]
+
+
+def _queryable(name: str) -> str:
+    if "," in name or "=" in name:
+        raise ValueError(f"feature name '{name}' holds ',' or '=', which separate "
+                         "--requires items and weights; rename it")
+    return name
+
+
+#: A feature's name: also written in ``--requires "A,B=0.5"``, so no ',' or '='.
+FeatureName = Annotated[Name, AfterValidator(_queryable)]
 Weight = Annotated[float, Field(gt=0, le=1, allow_inf_nan=False, strict=True)]
 
 
@@ -100,7 +143,7 @@ class _Model(BaseModel):
 class Feature(_Model):
     """A hardware feature: a sensor, an actuator or a descriptor."""
 
-    name: Name
+    name: FeatureName
     group: Literal["sensor", "actuator", "descriptor"]
 
 
@@ -212,9 +255,14 @@ def read_data(path: Path, builtins: bool = True) -> Any:
     in the messages (for scenario files; off for other files).
     """
     suffix = path.suffix.lower()
+    if path.is_dir():
+        raise ScenarioError("is a directory, not a file")
+    if path.exists() and not path.is_file():
+        raise ScenarioError("not a regular file")
     if suffix not in (".yaml", ".yml", ".json"):
         names = ", ".join(sorted(BUILTIN))
-        also = f" (or a built-in scenario: {names})" if builtins else ""
+        also = (f", or a built-in scenario: {names}{suggest(path.name.lower(), BUILTIN)}"
+                if builtins else "")
         raise ScenarioError(f"unsupported file type '{suffix or path.name}': use .yaml, .yml "
                             f"or .json{also}")
     try:
@@ -226,8 +274,8 @@ def read_data(path: Path, builtins: bool = True) -> Any:
         raise ScenarioError(f"cannot read file ({exc.__class__.__name__}: {exc})") from None
     try:
         if suffix == ".json":
-            return json.loads(text)
-        return yaml.load(text, Loader=_LOADER)
+            return json.loads(text, object_pairs_hook=_unique_pairs)
+        return yaml.load(text, Loader=_Loader)
     except json.JSONDecodeError as exc:
         raise ScenarioError(f"line {exc.lineno}, column {exc.colno}: malformed JSON: "
                             f"{exc.msg}") from None
