@@ -32,7 +32,7 @@ __all__ = [
     "POLICIES",
     "Allocation",
     "BatchAllocation",
-    "coverage_of",
+    "coverage",
     "demand_of",
     "rank_associative",
     "recalled_requirements",
@@ -55,9 +55,16 @@ def split_coverage(requirements: dict[str, float], capabilities: dict[str, float
     return covered, missing
 
 
-def coverage_of(R: np.ndarray, C: np.ndarray) -> np.ndarray:
-    """Weighted coverage (rows of ``R`` x robots): ``sum_f r_f c_f / sum_f r_f``; 0 for an
-    empty row."""
+def coverage(R: np.ndarray, C: np.ndarray) -> np.ndarray:
+    """Weighted coverage of each requirement row by each robot, in [0, 1].
+
+    ``coverage[i, j] = sum_f R[i, f] C[j, f] / sum_f R[i, f]``: the share of
+    task ``i``'s requirement weight that robot ``j`` provides (binary
+    scenarios: the share of required features it has). A row without
+    requirements has coverage 0.
+    """
+    R = np.asarray(R, dtype=np.float64)
+    C = np.asarray(C, dtype=np.float64)
     total = R.sum(axis=1, keepdims=True)
     return np.divide(R @ C.T, total, out=np.zeros((len(R), len(C))), where=total > 0)
 

@@ -24,24 +24,12 @@ from __future__ import annotations
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
+from .allocation import coverage  # the score every method is judged by
+
 __all__ = ["can_do", "cosine", "coverage", "direct", "greedy", "hungarian", "oracle_sets",
            "sequential"]
 
 _TIE = 1e-12
-
-
-def coverage(R: np.ndarray, C: np.ndarray) -> np.ndarray:
-    """Weighted coverage of each requirement row by each robot, in [0, 1].
-
-    ``coverage[i, j] = sum_f R[i, f] C[j, f] / sum_f R[i, f]``: the share of
-    task ``i``'s requirement weight that robot ``j`` provides (binary
-    scenarios: the share of required features it has). A row without
-    requirements has coverage 0.
-    """
-    R = np.asarray(R, dtype=np.float64)
-    C = np.asarray(C, dtype=np.float64)
-    total = R.sum(axis=1, keepdims=True)
-    return np.divide(R @ C.T, total, out=np.zeros((len(R), len(C))), where=total > 0)
 
 
 def oracle_sets(cov: np.ndarray) -> np.ndarray:

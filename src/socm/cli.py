@@ -22,13 +22,16 @@ from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Table
 
-from .encoding import capability_matrix, requirement_matrix
+from .allocation import METHODS, POLICIES
+from .contextual import DOMAIN_MODES
+from .encoding import capability_matrix, requirement_matrix, task_inputs
 from .errors import InputError
 from .generate import generate_scenario
 from .model import SOCM
 from .modelfile import load_model
 from .outputs import atomic_path, check_output_dir, check_output_path
 from .scenario import BUILTIN, load_scenario
+from .som import ALGORITHMS
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
                   rich_markup_mode=None,
@@ -95,9 +98,12 @@ def _model_path(path: Path) -> Path:
     return path
 
 
-class Domains(StrEnum):
-    unit = "unit"
-    task = "task"
+def _choices(name: str, values: tuple[str, ...]) -> type[StrEnum]:
+    """An option's choices as the Enum typer wants, from the library's own tuple."""
+    return StrEnum(name, {v: v for v in values})
+
+
+Domains = _choices("Domains", DOMAIN_MODES)
 
 
 def _number(low: float, high: float = math.inf, *, open_low: bool = False):
@@ -131,15 +137,8 @@ RequiresOpt = Annotated[str | None, typer.Option(
                        '"Feature=0.5" gives a weight.')]
 
 
-class Method(StrEnum):
-    associative = "associative"
-    domain = "domain"
-
-
-class Policy(StrEnum):
-    allocate = "allocate"
-    refuse = "refuse"
-    coalition = "coalition"
+Method = _choices("Method", METHODS)
+Policy = _choices("Policy", POLICIES)
 
 
 MethodOpt = Annotated[Method, typer.Option(
@@ -232,9 +231,7 @@ def generate_cmd(
               f"{doable.mean():.1%} of tasks have a robot with every required feature")
 
 
-class Algorithm(StrEnum):
-    online = "online"
-    batch = "batch"
+Algorithm = _choices("Algorithm", ALGORITHMS)
 
 
 @app.command("train")
@@ -301,7 +298,7 @@ def train_cmd(
             model.fit(scn, progress=advance)
     seconds = time.perf_counter() - start
     model.save(output)
-    X = model._task_inputs
+    X = task_inputs(scn)
     table = Table(title=f"trained '{scn.name}' -> {output}")
     table.add_column("")
     table.add_column("value")
@@ -329,7 +326,7 @@ def _train_ensemble(scn, output: Path, seed: int, params: dict, n_maps: int, boo
                      scheduler=scheduler, **params).fit(scn)
     seconds = time.perf_counter() - start
     model.save(output)
-    X = model.members_[0]._task_inputs
+    X = task_inputs(scn)
     qe = [m.map_.quantization_error(X) for m in model.members_]
     te = [m.map_.topographic_error(X) for m in model.members_]
     table = Table(title=f"trained an ensemble on '{scn.name}' -> {output}")

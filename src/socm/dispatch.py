@@ -44,10 +44,10 @@ from pydantic import (
     model_validator,
 )
 
-from .allocation import METHODS, coverage_of
+from .allocation import METHODS, coverage
 from .baselines import hungarian, sequential
 from .encoding import attribute_code, capability_matrix, task_index
-from .errors import InputError, ScenarioError, suggest
+from .errors import InputError, ScenarioError, check_choice, describe_value, suggest
 from .model import SOCM
 
 if TYPE_CHECKING:
@@ -89,7 +89,7 @@ class _Query(BaseModel):
             query._bare = True
             return query
         if not isinstance(value, dict | _Query):
-            raise ValueError(f"must be {_ITEM_FORMS} (got {_describe(value)})")
+            raise ValueError(f"must be {_ITEM_FORMS} (got {describe_value(value)})")
         return handler(value)
 
     @field_validator("task", "symbol", "requires", mode="before")
@@ -144,11 +144,6 @@ class _TasksFile(BaseModel):
                 loc = ("tasks", i) if q._bare else ("tasks", i, q.kind)
                 raise ScenarioError(f"unknown task '{task}'{suggest(task, ids)}", loc)
         return self
-
-
-def _describe(value: Any) -> str:
-    text = repr(value)
-    return text if len(text) <= 40 else text[:37] + "..."
 
 
 _FIELDS = {1: ("tasks",), 3: KINDS}  # the fields allowed at the top level, and in an item
@@ -250,11 +245,11 @@ def _normalize(query: Any, i: int) -> dict:
         return {"task": query}
     if not isinstance(query, Mapping):
         raise InputError(f"query {i}: must be a task id or a mapping with one of task, symbol "
-                         f"or requires, got {_describe(query)}")
+                         f"or requires, got {describe_value(query)}")
     given = [k for k in query if query[k] is not None]
     if len(given) != 1 or given[0] not in KINDS:
         raise InputError(f"query {i}: give exactly one of task, symbol or requires, got "
-                         f"{_describe(dict(query))}")
+                         f"{describe_value(dict(query))}")
     return {given[0]: query[given[0]]}
 
 
@@ -295,8 +290,7 @@ def dispatch(model: SOCM | Ensemble, queries: Sequence[dict | str], optimal: boo
         requirements: those given, or for a task id or a symbol the learned
         task's. Suitable robots are those with coverage > 0.
     """
-    if method not in METHODS:
-        raise InputError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
+    check_choice("method", method, METHODS)
     model._check_fitted()
     scn = model.scenario_
     normalized = []
@@ -321,7 +315,7 @@ def dispatch(model: SOCM | Ensemble, queries: Sequence[dict | str], optimal: boo
             rank[rows] = model.rank_many(**{kind: [normalized[i][kind] for i in rows]},
                                          method=method)
     R = np.array([attribute_code(scn, r) for r in requirements])
-    cov = coverage_of(R, capability_matrix(scn))
+    cov = coverage(R, capability_matrix(scn))
     robot = hungarian(cov) if optimal else sequential(rank, cov > 0)
     labels = [_label(q) for q in normalized]
     names = scn.robot_names

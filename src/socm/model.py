@@ -17,7 +17,7 @@ from .allocation import (
     RECALL_FLOOR,
     Allocation,
     BatchAllocation,
-    coverage_of,
+    coverage,
     demand_of,
     rank_associative,
     recalled_requirements,
@@ -35,7 +35,7 @@ from .encoding import (
     task_index,
     task_inputs,
 )
-from .errors import InputError
+from .errors import InputError, check_choice
 from .scenario import Scenario, load_scenario
 from .som import SelfOrganizingMap, _not_fitted, lattice_shape
 from .teams import smallest_team
@@ -256,8 +256,8 @@ class SOCM:
             (flagged), send nobody, or send the smallest team (up to
             ``max_team`` robots) that covers them.
         """
-        _check_choice("method", method, METHODS)
-        _check_choice("policy", policy, POLICIES)
+        check_choice("method", method, METHODS)
+        check_choice("policy", policy, POLICIES)
         if not isinstance(max_team, int) or max_team < 1:
             raise InputError(f"max_team must be an integer >= 1, got {max_team!r}")
         query, x, given = self.query_vector(task, symbol, requires)
@@ -273,7 +273,7 @@ class SOCM:
         recalled = {names[f]: float(recalled_row[0, f]) for f in np.flatnonzero(recalled_row[0])}
         requirements = given or recalled
         req = attribute_code(scn, requirements)[None, :]
-        cov = coverage_of(req, self._capabilities)[0]
+        cov = coverage(req, self._capabilities)[0]
         best = scn.robots[int(order[0])]
         covered, missing = split_coverage(requirements, best.capabilities)
         team, uncovered, nobody = self._apply_policy(policy, order, requirements, req[0],
@@ -357,7 +357,7 @@ class SOCM:
         """Validated batch queries: task indices (None for requirements), stated
         rows, BMUs."""
         self._check_fitted()
-        _check_choice("method", method, METHODS)
+        check_choice("method", method, METHODS)
         scn = self.scenario_
         given = [k for k, v in (("requires", requires), ("task", task), ("symbol", symbol))
                  if v is not None]
@@ -408,8 +408,3 @@ class SOCM:
         from .modelfile import load_as
 
         return load_as(path, cls)
-
-
-def _check_choice(name: str, value, choices: tuple[str, ...]) -> None:
-    if value not in choices:
-        raise InputError(f"{name} must be one of {', '.join(choices)}, got {value!r}")

@@ -37,7 +37,7 @@ from pydantic import (
     model_validator,
 )
 
-from .errors import ScenarioError, format_loc, suggest
+from .errors import ScenarioError, describe_value, format_loc, suggest
 
 __all__ = ["Feature", "Robot", "Scenario", "ScenarioWarning", "Task", "load_scenario"]
 
@@ -286,11 +286,6 @@ def read_data(path: Path, builtins: bool = True) -> Any:
         raise ScenarioError(f"{where}malformed YAML: {problem}") from None
 
 
-def _describe(value: Any) -> str:
-    text = repr(value)
-    return text if len(text) <= 40 else text[:37] + "..."
-
-
 def first_problem(exc: ValidationError) -> ScenarioError:
     """The first pydantic error as a :class:`ScenarioError` with a clean location."""
     err = exc.errors(include_url=False)[0]
@@ -311,7 +306,7 @@ def first_problem(exc: ValidationError) -> ScenarioError:
     elif kind == "value_error":
         msg = msg.removeprefix("Value error, ")
     elif kind != "feature_set" and "input" in err:
-        msg = f"{msg[0].lower()}{msg[1:]} (got {_describe(err['input'])})"
+        msg = f"{msg[0].lower()}{msg[1:]} (got {describe_value(err['input'])})"
     if kind == "too_short" and loc and loc[-1] in ("tasks", "robots", "features"):
         msg = f"must list at least one {loc[-1][:-1]}"
     return ScenarioError(msg, tuple(loc))

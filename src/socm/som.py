@@ -27,6 +27,10 @@ __all__ = [
 ]
 
 
+#: Training rules: the paper's online updates, or Kohonen's batch map.
+ALGORITHMS = ("online", "batch")
+
+
 def lattice_shape(observations: int) -> tuple[int, int]:
     """Square lattice from the sizing rule ``M = 5 sqrt(Obs)`` (eq. 1), rounded up.
 
@@ -206,7 +210,7 @@ class SelfOrganizingMap:
                              f"got {self.sigma0!r}")
         if not (isinstance(self.eta0, int | float) and 0 < self.eta0 <= 1):
             raise ValueError(f"eta0 must be a number in (0, 1], got {self.eta0!r}")
-        if not (isinstance(self.algorithm, str) and self.algorithm in ("online", "batch")):
+        if not (isinstance(self.algorithm, str) and self.algorithm in ALGORITHMS):
             raise ValueError(f"algorithm must be 'online' or 'batch', got {self.algorithm!r}")
         return int(rows), int(cols)
 
