@@ -120,7 +120,10 @@ def test_bench_quick_json_and_files(tmp_path, capsys):
     assert result["methods"]["direct"]["symbol_only"] is None
     assert result["methods"]["oracle"]["learned"] == 1.0
     assert result["methods"]["hungarian"]["batch_gap"] == 0.0
-    assert 0 <= result["methods"]["socm"]["novel"] <= 1
+    # The associative method ranks the stated requirements first: the oracle's choice.
+    assert [result["methods"]["socm"][k] for k in ("learned", "symbol_only", "novel")] == [
+        1.0, 1.0, 1.0]
+    assert result["methods"]["socm_domain"]["novel"] < 1.0
     assert sorted(p.name for p in out.iterdir()) == ["agreement.png", "bench.json",
                                                       "bench.md", "scaling.png"]
     assert (out / "bench.md").read_text() == bench_markdown(result)

@@ -58,9 +58,10 @@ def neighbourhood_recall(weights: np.ndarray, n_tasks: int, radius: float = 1.0)
     The weights are averaged over a Gaussian neighbourhood of ``radius``
     (lattice units, as in eq. 4); the attribute part, divided by the symbol
     part's total, is the neighbourhood's share of each feature: a trained input
-    is ``[e_t; a_t] / n_t``, so for a unit amid tasks ``t`` with masses ``p_t``
-    this is ``sum_t p_t a_t / sum_t p_t``, the mixture of their requirement
-    weights. Returns shape (units, features), values clipped to [0, 1].
+    is ``[e_t; a_t] / n_t``, so weights that mix tasks ``t`` hold ``m_t e_t`` in
+    the symbol part and ``sum_t m_t a_t`` in the attribute part, and this is
+    ``sum_t m_t a_t / sum_t m_t``, the mixture of their requirement weights
+    (``m_t``: each task's mass in the symbol part). Returns shape (units, features), values clipped to [0, 1].
     """
     rows, cols, _ = weights.shape
     gauss = [np.exp(-np.subtract.outer(np.arange(n), np.arange(n)) ** 2 / (2 * radius**2))
