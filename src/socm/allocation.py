@@ -93,7 +93,7 @@ def rank_associative(keys: np.ndarray) -> np.ndarray:
     ``_kernels.associative_keys`` computes them): smallest first, the first key
     deciding, each later one only between robots the earlier ones tie; full
     ties keep robot order."""
-    return np.lexsort(np.moveaxis(keys, -1, 0)[::-1], axis=-1)
+    return np.lexsort(keys.transpose(2, 0, 1)[::-1], axis=-1)
 
 
 @dataclass(frozen=True)
