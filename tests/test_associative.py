@@ -171,6 +171,16 @@ def test_task_query_states_its_requirements(paper):
     assert (a.robot, a.coverage) == ("Robot #2", pytest.approx(5 / 7))  # Table II: 5 of 7
 
 
+def test_a_long_list_of_known_names_is_cut_short():
+    m = socm.SOCM(random_state=0, iterations=50).fit(generate_scenario(50, 30, 3, seed=1))
+    with pytest.raises(socm.InputError) as info:
+        m.allocate(task="nope")
+    assert str(info.value).endswith(", ".join(m.scenario_.task_ids[:20]) + " ... (30 more)")
+    with pytest.raises(socm.InputError) as info:
+        m.allocate(requires=["nope"])
+    assert str(info.value).endswith(" ... (10 more)")
+
+
 def test_task_query_recalls_nothing_and_agrees_with_its_symbol(paper):
     for task in paper.scenario_.task_ids:
         a, b = paper.allocate(task=task), paper.allocate(symbol=task)

@@ -311,6 +311,13 @@ def test_a_key_given_twice_is_an_error(tmp_path, name, text, message):
     assert _file_problem(path) == f"{path}: {message}"
 
 
+def test_a_byte_order_mark_is_not_content(tmp_path, paper):
+    for name, text in (("s.json", paper.to_json()), ("s.yaml", paper.to_yaml())):
+        path = tmp_path / name
+        path.write_bytes(b"\xef\xbb\xbf" + text.encode("utf-8"))
+        assert load_scenario(path) == paper
+
+
 def test_yaml_merge_keys_still_work(tmp_path):
     path = tmp_path / "m.yaml"
     path.write_text("a: &x {k: 1}\nb:\n  <<: *x\n  k: 2\n", encoding="utf-8")

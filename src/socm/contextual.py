@@ -61,7 +61,8 @@ def neighbourhood_recall(weights: np.ndarray, n_tasks: int, radius: float = 1.0)
     is ``[e_t; a_t] / n_t``, so weights that mix tasks ``t`` hold ``m_t e_t`` in
     the symbol part and ``sum_t m_t a_t`` in the attribute part, and this is
     ``sum_t m_t a_t / sum_t m_t``, the mixture of their requirement weights
-    (``m_t``: each task's mass in the symbol part). Returns shape (units, features), values clipped to [0, 1].
+    (``m_t``: each task's mass in the symbol part). Returns shape (units,
+    features), values clipped to [0, 1].
     """
     rows, cols, _ = weights.shape
     gauss = [np.exp(-np.subtract.outer(np.arange(n), np.arange(n)) ** 2 / (2 * radius**2))

@@ -161,8 +161,9 @@ def _problem(exc: ValidationError) -> ScenarioError:
     if first["type"] != "extra_forbidden":
         return first_problem(exc)
     loc = tuple(first["loc"])
-    return ScenarioError(f"unknown field{suggest(str(loc[-1]), _FIELDS.get(len(loc), ()))}",
-                         loc)
+    allowed = _FIELDS.get(len(loc), ())
+    hint = suggest(str(loc[-1]), allowed) or f" (expected {' or '.join(allowed)})"
+    return ScenarioError(f"unknown field{hint}", loc)
 
 
 def validate_tasks(data: Any, scenario: Scenario | str | Path,

@@ -79,6 +79,12 @@ def robot_inputs(scenario: Scenario) -> np.ndarray:
     return normalize_rows(np.hstack([np.zeros((len(caps), len(scenario.tasks))), caps]))
 
 
+def _some(names: list[str], shown: int = 20) -> str:
+    """Names for an error message: all of a short list, the first ``shown`` of a long one."""
+    more = len(names) - shown
+    return ", ".join(names[:shown]) + (f" ... ({more} more)" if more > 0 else "")
+
+
 def task_index(scenario: Scenario, task_id: str) -> int:
     """Position of ``task_id``, or an :class:`InputError` with a suggestion."""
     ids = scenario.task_ids
@@ -86,7 +92,7 @@ def task_index(scenario: Scenario, task_id: str) -> int:
         return ids.index(task_id)
     except ValueError:
         raise InputError(f"unknown task '{task_id}'{suggest(task_id, ids)}; "
-                         f"known tasks: {', '.join(ids)}") from None
+                         f"known tasks: {_some(ids)}") from None
 
 
 def symbol_code(scenario: Scenario, task_id: str) -> np.ndarray:
@@ -110,7 +116,7 @@ def requirement_weights(scenario: Scenario,
         name = str(name).strip()
         if name not in known:
             raise InputError(f"unknown feature '{name}'{suggest(name, known)}; "
-                             f"known features: {', '.join(known)}")
+                             f"known features: {_some(known)}")
         if not (isinstance(w, int | float) and 0 < w <= 1):
             raise InputError(f"weight of '{name}' must be in (0, 1], got {w!r}")
         weights[name] = float(w)

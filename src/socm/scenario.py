@@ -266,7 +266,7 @@ def read_data(path: Path, builtins: bool = True) -> Any:
         raise ScenarioError(f"unsupported file type '{suffix or path.name}': use .yaml, .yml "
                             f"or .json{also}")
     try:
-        text = path.read_text(encoding="utf-8")
+        text = path.read_text(encoding="utf-8-sig")  # a byte-order mark is not content
     except FileNotFoundError:
         hint = suggest(path.name, BUILTIN) if builtins else ""
         raise ScenarioError(f"no such file{hint}") from None
