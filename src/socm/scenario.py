@@ -17,6 +17,7 @@ always mappings, in the order given.
 
 from __future__ import annotations
 
+import functools
 import json
 import warnings
 from importlib import resources
@@ -335,6 +336,13 @@ def validate_scenario(data: Any, source: str = "<data>") -> Scenario:
     return scenario
 
 
+@functools.cache
+def _builtin(name: str) -> Scenario:
+    """A built-in scenario, parsed once: scenarios are immutable, so all share it."""
+    text = resources.files("socm.scenarios").joinpath(BUILTIN[name]).read_text("utf-8")
+    return validate_scenario(yaml.safe_load(text), name)
+
+
 def load_scenario(source: str | Path | Scenario) -> Scenario:
     """Load and validate a scenario.
 
@@ -353,8 +361,7 @@ def load_scenario(source: str | Path | Scenario) -> Scenario:
     if isinstance(source, Scenario):
         return source
     if isinstance(source, str) and source in BUILTIN:
-        text = resources.files("socm.scenarios").joinpath(BUILTIN[source]).read_text("utf-8")
-        return validate_scenario(yaml.safe_load(text), source)
+        return _builtin(source)
     path = Path(source)
     try:
         data = read_data(path)
