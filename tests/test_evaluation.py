@@ -10,7 +10,7 @@ import pytest
 from socm import Scenario
 from socm.cli import main
 from socm.evaluation import (
-    METHODS,
+    BENCH_METHODS,
     batch_gap,
     bench_markdown,
     chosen_coverage,
@@ -64,8 +64,8 @@ def matched():
 
 
 def test_matched_robots_every_method_agrees_with_the_oracle(matched):
-    assert set(matched) == set(METHODS) - {"ensemble"}
-    for method in set(METHODS) - {"ensemble"}:
+    assert set(matched) == set(BENCH_METHODS) - {"ensemble"}
+    for method in set(BENCH_METHODS) - {"ensemble"}:
         for kind in ("learned", "novel"):
             assert matched[method][kind]["mean"] == 1.0, (method, kind)
         assert matched[method]["coverage"]["mean"] == 1.0
@@ -104,8 +104,8 @@ def test_a_task_nobody_can_do_is_flagged_by_every_method():
     scn = _scenario({"T0": ["f0"], "T1": ["f1", "f2"]}, {"R0": ["f0"], "R1": ["f1"]},
                     features)
     res = evaluate([(scn, np.array([[0, 0, 1.0]]))], seeds=2, ensemble=(4, 2))
-    assert set(res) == set(METHODS)
-    for method in METHODS:
+    assert set(res) == set(BENCH_METHODS)
+    for method in BENCH_METHODS:
         assert res[method]["infeasible_flagged"]["mean"] == 1.0, method
 
 
@@ -114,7 +114,7 @@ def test_bench_quick_json_and_files(tmp_path, capsys):
     assert main(["bench", "--quick", "--out", str(out), "--json"]) == 0
     result = json.loads(capsys.readouterr().out)
     assert set(result) >= {"methods", "scenarios", "seconds"}
-    assert set(result["methods"]) == set(METHODS)
+    assert set(result["methods"]) == set(BENCH_METHODS)
     for per in result["methods"].values():
         assert {"learned", "symbol_only", "novel", "stability", "batch_gap"} <= set(per)
     assert result["methods"]["direct"]["symbol_only"] is None

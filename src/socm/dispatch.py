@@ -63,7 +63,7 @@ from .scenario import (
 
 __all__ = ["Dispatch", "dispatch", "load_tasks", "validate_tasks"]
 
-KINDS = ("task", "symbol", "requires")
+ITEM_KINDS = ("task", "symbol", "requires")
 _ITEM_FORMS = "a task id, {symbol: ID} or {requires: [features]}"
 _NOBODY = "no robot has any of its requirements"
 
@@ -102,7 +102,7 @@ class _Query(BaseModel):
 
     @model_validator(mode="after")
     def _one_kind(self) -> _Query:
-        given = [k for k in KINDS if getattr(self, k) is not None]
+        given = [k for k in ITEM_KINDS if getattr(self, k) is not None]
         if len(given) > 1:
             raise ValueError(f"has both {' and '.join(given)}: give only one")
         if not given:
@@ -111,7 +111,7 @@ class _Query(BaseModel):
 
     @property
     def kind(self) -> str:
-        return next(k for k in KINDS if getattr(self, k) is not None)
+        return next(k for k in ITEM_KINDS if getattr(self, k) is not None)
 
     def as_query(self) -> dict:
         kind = self.kind
@@ -146,7 +146,7 @@ class _TasksFile(BaseModel):
         return self
 
 
-_FIELDS = {1: ("tasks",), 3: KINDS}  # the fields allowed at the top level, and in an item
+_FIELDS = {1: ("tasks",), 3: ITEM_KINDS}  # the fields allowed at the top level, and in an item
 
 
 def _problem(exc: ValidationError) -> ScenarioError:
@@ -248,7 +248,7 @@ def _normalize(query: Any, i: int) -> dict:
         raise InputError(f"query {i}: must be a task id or a mapping with one of task, symbol "
                          f"or requires, got {describe_value(query)}")
     given = [k for k in query if query[k] is not None]
-    if len(given) != 1 or given[0] not in KINDS:
+    if len(given) != 1 or given[0] not in ITEM_KINDS:
         raise InputError(f"query {i}: give exactly one of task, symbol or requires, got "
                          f"{describe_value(dict(query))}")
     return {given[0]: query[given[0]]}
@@ -310,7 +310,7 @@ def dispatch(model: SOCM | Ensemble, queries: Sequence[dict | str], optimal: boo
     if n == 0:
         return Dispatch([], [], 0.0)
     rank = np.empty((n, m), dtype=np.int64)
-    for kind in KINDS:
+    for kind in ITEM_KINDS:
         rows = [i for i, q in enumerate(normalized) if kind in q]
         if rows:
             rank[rows] = model.rank_many(**{kind: [normalized[i][kind] for i in rows]},

@@ -38,13 +38,14 @@ from .generate import generate_scenario, random_requirements
 from .model import SOCM
 from .timing import median_seconds
 
-__all__ = ["FULL", "KINDS", "METHODS", "QUICK", "BenchPlan", "batch_gap", "chosen_coverage",
-           "evaluate", "in_best", "plan_cases", "run_bench", "scaling", "stability"]
+__all__ = ["BENCH_METHODS", "FULL", "QUERY_KINDS", "QUICK", "BenchPlan", "batch_gap",
+           "chosen_coverage", "evaluate", "in_best", "plan_cases", "run_bench", "scaling",
+           "stability"]
 
-METHODS = ("socm", "socm_domain", "ensemble", "direct", "oracle", "greedy", "hungarian")
+BENCH_METHODS = ("socm", "socm_domain", "ensemble", "direct", "oracle", "greedy", "hungarian")
 #: The SOCM rows: its default (associative) method and the paper's literal one.
 SOCM_METHODS = {"socm": "associative", "socm_domain": "domain"}
-KINDS = ("learned", "symbol_only", "novel")
+QUERY_KINDS = ("learned", "symbol_only", "novel")
 #: Epochs of the batch map timed beside online training in the scaling part.
 BATCH_EPOCHS = 5
 #: Methods that need a query's requirements cannot answer a bare symbol.
@@ -131,8 +132,8 @@ def chosen_coverage(cov: np.ndarray, chosen: np.ndarray) -> np.ndarray:
 class _Runs:
     """Per-method lists of per-run values, and per-query answers across seeds."""
 
-    values: dict = field(default_factory=lambda: {m: {} for m in METHODS})
-    answers: dict = field(default_factory=lambda: {m: {} for m in METHODS})
+    values: dict = field(default_factory=lambda: {m: {} for m in BENCH_METHODS})
+    answers: dict = field(default_factory=lambda: {m: {} for m in BENCH_METHODS})
 
     def add(self, method: str, metric: str, value) -> None:
         self.values[method].setdefault(metric, []).append(value)
@@ -144,10 +145,10 @@ class _Runs:
 def _single_query_metrics(runs: _Runs, method: str, chosen: dict, covs: dict, best: dict,
                           able: dict) -> None:
     """Agreement, coverage, flagged / served for one method on one run."""
-    for kind in KINDS:
+    for kind in QUERY_KINDS:
         runs.add(method, kind, None if chosen[kind] is None
                  else float(in_best(best[kind], chosen[kind]).mean()))
-    answered = [k for k in KINDS if chosen[k] is not None]
+    answered = [k for k in QUERY_KINDS if chosen[k] is not None]
     c = np.concatenate([chosen_coverage(covs[k], chosen[k]) for k in answered])
     served = np.concatenate([in_best(able[k], chosen[k]) for k in answered])
     possible = np.concatenate([able[k].any(axis=1) for k in answered])
@@ -190,7 +191,7 @@ def _evaluate_ensembles(scn, Q, ids, maps: int, seeds: int, covs, best, able, ru
         _batch_metrics(runs, "ensemble", None, covs["learned"], 0.0)
         runs.add("ensemble", "train_seconds", train_seconds)
         runs.add("ensemble", "allocate_seconds", alloc / len(Q))
-        for kind in KINDS:
+        for kind in QUERY_KINDS:
             runs.answer("ensemble", f"{index}:{kind}", chosen[kind])
 
 
@@ -212,10 +213,10 @@ def _evaluate_scenario(scn, Q: np.ndarray, seeds: int, runs: _Runs, index: int,
         "direct": ({"learned": np.argmax(cos_l, axis=1), "symbol_only": None,
                     "novel": np.argmax(cos_n, axis=1)},
                    baselines.sequential(np.argsort(-cos_l, axis=1, kind="stable"))),
-        "oracle": ({k: np.argmax(covs[k], axis=1) for k in KINDS}, None),
+        "oracle": ({k: np.argmax(covs[k], axis=1) for k in QUERY_KINDS}, None),
     }
     for method in ("greedy", "hungarian"):  # single queries: the best free robot = oracle
-        single = {k: np.argmax(covs[k], axis=1) for k in KINDS}
+        single = {k: np.argmax(covs[k], axis=1) for k in QUERY_KINDS}
         single["symbol_only"] = None
         fixed[method] = (single, getattr(baselines, method)(covs["learned"]))
     times = {
@@ -242,14 +243,14 @@ def _evaluate_scenario(scn, Q: np.ndarray, seeds: int, runs: _Runs, index: int,
             _batch_metrics(runs, name, batch, covs["learned"], optimum)
             runs.add(name, "train_seconds", train_seconds)
             runs.add(name, "allocate_seconds", alloc / len(Q))
-            for kind in KINDS:
+            for kind in QUERY_KINDS:
                 runs.answer(name, f"{index}:{kind}", chosen[kind])
         for method, (single, assignment) in fixed.items():
             _single_query_metrics(runs, method, single, covs, best, able)
             _batch_metrics(runs, method, assignment, covs["learned"], optimum)
             runs.add(method, "train_seconds", 0.0)
             runs.add(method, "allocate_seconds", times.get(method, 0.0) / per_query[method])
-            for kind in KINDS:
+            for kind in QUERY_KINDS:
                 if single[kind] is not None:
                     runs.answer(method, f"{index}:{kind}", single[kind])
 
@@ -289,7 +290,7 @@ def evaluate(cases, seeds: int, progress: Callable[[int, int], None] | None = No
         if progress is not None:
             progress(i + 1, len(cases))
     methods = {}
-    for method in METHODS:
+    for method in BENCH_METHODS:
         if not runs.values[method]:  # not evaluated (the ensemble, unless asked for)
             continue
         per = {metric: _summary(v) for metric, v in runs.values[method].items()}
