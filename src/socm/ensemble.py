@@ -17,13 +17,13 @@ from __future__ import annotations
 from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
 from .allocation import Allocation
 from .errors import InputError
 from .model import SOCM
+from .modelfile import ModelFile
 from .scenario import Scenario, load_scenario
 from .som import _not_fitted
 
@@ -77,7 +77,7 @@ def _member_weights(scenario: Scenario, params: dict, seed: int, sample):
     return model.map_.weights_, model.map_.qe_history_
 
 
-class Ensemble:
+class Ensemble(ModelFile):
     """``n_maps`` SOCMs that allocate by majority vote.
 
     Parameters
@@ -223,21 +223,6 @@ class Ensemble:
         """:meth:`SOCM.query_vector` (the members share the scenario)."""
         self._check_fitted()
         return self.members_[0].query_vector(**query)
-
-    # -- files ------------------------------------------------------------------------
-    def save(self, path: str | Path) -> None:
-        """Write every member to one ``.npz`` file (no pickle)."""
-        from .modelfile import save_model
-
-        save_model(self, path)
-
-    @classmethod
-    def load(cls, path: str | Path) -> Ensemble:
-        """Read an ensemble written by :meth:`save` (a single map's file: see
-        :func:`socm.load_model`)."""
-        from .modelfile import load_as
-
-        return load_as(path, cls)
 
 
 def _train_on_cluster(address: str, scenario: Scenario, params: dict, seeds, samples):

@@ -36,6 +36,7 @@ from .encoding import (
     task_inputs,
 )
 from .errors import InputError, check_choice
+from .modelfile import ModelFile
 from .scenario import Scenario, load_scenario
 from .som import SelfOrganizingMap, _not_fitted, lattice_shape
 from .teams import smallest_team
@@ -43,7 +44,7 @@ from .teams import smallest_team
 __all__ = ["SOCM"]
 
 
-class SOCM:
+class SOCM(ModelFile):
     """Task allocation with a Self-Organizing Contextual Map.
 
     Parameters
@@ -394,17 +395,3 @@ class SOCM:
             raise InputError("requires weights must be finite and in [0, 1]")
         return R
 
-    # -- files ------------------------------------------------------------------------
-    def save(self, path: str | Path) -> None:
-        """Write the model to one ``.npz`` file (no pickle); see :mod:`socm.modelfile`."""
-        from .modelfile import save_model
-
-        save_model(self, path)
-
-    @classmethod
-    def load(cls, path: str | Path) -> SOCM:
-        """Read a model written by :meth:`save` (an ensemble file: see
-        :func:`socm.load_model`)."""
-        from .modelfile import load_as
-
-        return load_as(path, cls)

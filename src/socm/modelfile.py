@@ -22,13 +22,27 @@ from .errors import InputError, ModelFileError, ScenarioError
 from .outputs import atomic_path
 from .scenario import ScenarioWarning, validate_scenario
 
-__all__ = ["FORMAT", "VERSION", "load_as", "load_model", "save_model"]
+__all__ = ["FORMAT", "VERSION", "ModelFile", "load_as", "load_model", "save_model"]
 
 FORMAT = "socm-model"
 ENSEMBLE_FORMAT = "socm-ensemble"
 VERSION = 1
 _ZIP_MAGIC = b"PK\x03\x04"
 _MEMBERS = ("format", "version", "weights", "qe_history", "params", "scenario")
+
+
+class ModelFile:
+    """``save`` and ``load`` for a model class (:class:`~socm.SOCM`, :class:`~socm.Ensemble`)."""
+
+    def save(self, path: str | Path) -> None:
+        """Write the model to one ``.npz`` file of plain arrays (no pickle)."""
+        save_model(self, path)
+
+    @classmethod
+    def load(cls, path: str | Path):
+        """Read a model of this class written by :meth:`save`; a file that holds the
+        other kind is one clear error (:func:`load_model` reads either)."""
+        return load_as(path, cls)
 
 
 def _arrays(model) -> dict[str, np.ndarray]:
