@@ -62,11 +62,6 @@ class EnsembleAllocation:
                 "alternatives": self.alternatives, "maps": self.maps}
 
 
-def _member_streams(random_state, n: int) -> list[np.random.SeedSequence]:
-    """One independent seed sequence per member, from one seed."""
-    return np.random.SeedSequence(random_state).spawn(n)
-
-
 def _fit_member(scenario: Scenario, params: dict, seed: int, sample) -> SOCM:
     return SOCM(**{**params, "random_state": seed}).fit(scenario, sample=sample)
 
@@ -130,7 +125,7 @@ class Ensemble(ModelFile):
         """Train the members (threads, or the Dask cluster) and keep the best."""
         self._check()
         scenario = load_scenario(scenario)
-        streams = _member_streams(self.random_state, self.n_maps)
+        streams = np.random.SeedSequence(self.random_state).spawn(self.n_maps)  # one a map
         seeds = [int(s.generate_state(1)[0]) for s in streams]  # each map's random_state
         samples = [None] * self.n_maps
         if self.bootstrap:  # from a child of the member's stream: not its map's draws

@@ -219,12 +219,13 @@ class SOCM(ModelFile):
         return bmu, self._recall, RECALL_FLOOR
 
     def _recalled(self, bmu: np.ndarray, stated: np.ndarray,
-                  tasks: np.ndarray | None = None) -> np.ndarray:
+                  tasks: np.ndarray | None) -> np.ndarray:
         """Recalled requirement rows (see :meth:`_recall_source`)."""
         at, table, floor = self._recall_source(bmu, tasks)
         return recalled_requirements(stated, table[at], floor)
 
     def _kernel_args(self, bmu: np.ndarray, stated: np.ndarray, tasks: np.ndarray | None):
+        """The arguments of ``_kernels.associative_keys`` and ``associative_top``."""
         at, table, floor = self._recall_source(bmu, tasks)
         return (np.ascontiguousarray(stated), at, table, bmu, self._robot_distances,
                 self._capabilities, self._demand, floor, DECIMALS)
