@@ -341,7 +341,7 @@ def _train_ensemble(scn, output: Path, seed: int, params: dict, n_maps: int, boo
         ("quantization error", f"{min(qe):.4f} .. {max(qe):.4f}"),
         ("topographic error", f"{min(te):.4f} .. {max(te):.4f}"),
         ("trained on", scheduler or f"{jobs} threads"),
-        ("training time", f"{seconds * 1e3:.1f} ms"),
+        ("training time", f"{seconds * 1e3:.1f} ms (with loading the compiled code)"),
     ):
         table.add_row(key, value)
     out.print(table)
