@@ -62,14 +62,12 @@ class EnsembleAllocation:
                 "alternatives": self.alternatives, "maps": self.maps}
 
 
-def _fit_member(scenario: Scenario, params: dict, seed: int, sample) -> SOCM:
-    return SOCM(**{**params, "random_state": seed}).fit(scenario, sample=sample)
-
-
 def _member_weights(scenario: Scenario, params: dict, seed: int, sample):
-    """One member's weights and QE history: what a Dask worker sends back."""
-    model = _fit_member(scenario, params, seed, sample)
-    return model.map_.weights_, model.map_.qe_history_
+    """One member's trained weights and QE history: what a thread or a Dask worker
+    returns (the contextual map and domains are built afterwards, in one thread:
+    that part holds the GIL and gains nothing from threads)."""
+    som = SOCM(**{**params, "random_state": seed}).train_map(scenario, sample=sample)
+    return som.weights_, som.qe_history_
 
 
 class Ensemble(ModelFile):
@@ -134,17 +132,16 @@ class Ensemble(ModelFile):
                        for s in streams]
         if self.scheduler:
             results = _train_on_cluster(self.scheduler, scenario, self.params, seeds, samples)
-            members = [SOCM.from_weights(scenario, w, q, **self.params, random_state=s)
-                       for s, (w, q) in zip(seeds, results, strict=True)]
         else:
             from joblib import Parallel, delayed
 
-            members = Parallel(n_jobs=self.n_jobs, prefer="threads")(
-                delayed(_fit_member)(scenario, self.params, s, x)
+            results = Parallel(n_jobs=self.n_jobs, prefer="threads")(
+                delayed(_member_weights)(scenario, self.params, s, x)
                 for s, x in zip(seeds, samples, strict=True))
         self.seeds_ = seeds
         self.samples_ = samples
-        self.members_ = members
+        self.members_ = [SOCM.from_weights(scenario, w, q, **self.params, random_state=s)
+                         for s, (w, q) in zip(seeds, results, strict=True)]
         if self.keep is not None:
             self._keep_best()
         if progress is not None:

@@ -121,11 +121,17 @@ class SOCM(ModelFile):
         for a bootstrap resample; the contextual map still labels every task.
         """
         scenario = load_scenario(scenario)
-        X = task_inputs(scenario)
         self.scenario_ = scenario
+        self.map_ = self.train_map(scenario, progress, sample)
+        return self._build()
+
+    def train_map(self, scenario: Scenario, progress: Callable[[int, int], None] | None = None,
+                  sample: np.ndarray | None = None) -> SelfOrganizingMap:
+        """The feature map alone, trained as :meth:`fit` trains it (this model is not
+        changed): what ensemble members train in parallel."""
+        X = task_inputs(scenario)
         train = X if sample is None else X[np.asarray(sample, dtype=np.int64)]
-        self.map_ = self.make_map(scenario).fit(train, progress=progress)
-        return self._build(X)
+        return self.make_map(scenario).fit(train, progress=progress)
 
     @classmethod
     def from_weights(cls, scenario: Scenario, weights: np.ndarray,
