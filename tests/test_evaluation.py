@@ -17,6 +17,7 @@ from socm.evaluation import (
     evaluate,
     in_best,
     stability,
+    stability_summaries,
 )
 
 
@@ -44,6 +45,19 @@ def test_stability_is_the_mean_share_of_the_most_common_answer():
     # query 0: 3 of 3 agree; query 1: 2 of 3 (robot 1); query 2: 2 of 3 (robot 1)
     assert stability(answers) == pytest.approx(7 / 9)
     assert stability([np.array([4, 4])]) == 1.0
+
+
+def test_stability_overall_and_by_query_kind():
+    a = np.array
+    answers = {"0:learned": [a([0, 1]), a([0, 1])],       # 1
+               "0:novel": [a([0, 0]), a([1, 0])],         # (1/2 + 1) / 2 = 3/4
+               "1:learned": [a([2]), a([1])],             # 1/2
+               "1:novel": [a([1, 1]), a([1, 1])]}         # 1
+    s = stability_summaries(answers)
+    assert s["stability"]["mean"] == pytest.approx((1 + 0.75 + 0.5 + 1) / 4)
+    assert (s["stability_learned"]["mean"], s["stability_learned"]["min"]) == (0.75, 0.5)
+    assert s["stability_novel"]["mean"] == pytest.approx(0.875)
+    assert s["stability_symbol_only"]["mean"] is None  # no answers of that kind
 
 
 def test_batch_gap_is_the_share_of_the_optimum_missed():

@@ -40,7 +40,7 @@ from .timing import median_seconds
 
 __all__ = ["BENCH_METHODS", "FULL", "QUERY_KINDS", "QUICK", "BenchPlan", "batch_gap",
            "chosen_coverage", "evaluate", "in_best", "plan_cases", "run_bench", "scaling",
-           "stability"]
+           "stability", "stability_summaries"]
 
 BENCH_METHODS = ("socm", "socm_domain", "ensemble", "direct", "oracle", "greedy", "hungarian")
 #: The SOCM rows: its default (associative) method and the paper's literal one.
@@ -267,6 +267,16 @@ def stability(answers: list[np.ndarray]) -> float:
     return float(np.mean(shares))
 
 
+def stability_summaries(answers: dict[str, list[np.ndarray]]) -> dict:
+    """``stability`` over all of a method's answer sets, and ``stability_<kind>`` over
+    each query kind's; ``answers`` maps ``"<scenario>:<kind>"`` to one array per seed."""
+    stab = {key: stability(a) for key, a in answers.items()}
+    out = {"stability": _summary(stab.values())}
+    for kind in QUERY_KINDS:
+        out[f"stability_{kind}"] = _summary(v for k, v in stab.items() if k.endswith(f":{kind}"))
+    return out
+
+
 def plan_cases(plan: BenchPlan):
     """The plan's scenarios, each with its novel requirement-only queries."""
     for spec in plan.scenarios:
@@ -294,8 +304,7 @@ def evaluate(cases, seeds: int, progress: Callable[[int, int], None] | None = No
         if not runs.values[method]:  # not evaluated (the ensemble, unless asked for)
             continue
         per = {metric: _summary(v) for metric, v in runs.values[method].items()}
-        stab = [stability(a) for a in runs.answers[method].values()]
-        per["stability"] = _summary(stab)
+        per.update(stability_summaries(runs.answers[method]))
         methods[method] = per
     return methods
 
@@ -457,6 +466,12 @@ def bench_markdown(result: dict) -> str:
     ]
     for method, per in result["spread"].items():
         cells = [_cell(per.get(key), scale, fmt) for key, _, scale, fmt in _COLUMNS]
+        lines.append(f"| {method} | " + " | ".join(cells) + " |")
+    lines += ["", "Stability by query kind (the share of seeds that give a query's most "
+              "common answer):", "", "| method | learned | symbol only | novel |",
+              "|---|---|---|---|"]
+    for method, per in result["spread"].items():
+        cells = [_cell(per.get(f"stability_{kind}"), 1, "{:.3f}") for kind in QUERY_KINDS]
         lines.append(f"| {method} | " + " | ".join(cells) + " |")
     scale = result["scaling"]
     for axis in ("tasks", "features"):
