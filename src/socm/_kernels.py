@@ -309,8 +309,8 @@ def _recalled(S, i, recall, a, threshold, rec):
     return total
 
 
-# The key helpers take whole arrays and indices, not row views: a view in a hot
-# loop costs a reference count, which two threads then fight over.
+# One helper a key, inlined into both kernels below: the same arithmetic, the same
+# bits, whichever kernel computes a key.
 @njit(cache=True, nogil=True, inline="always")
 def _stated_key(S, i, s_total, C, r, scale):
     """Key 0: minus robot ``r``'s weighted coverage of query ``i``'s stated requirements."""
