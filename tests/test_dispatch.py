@@ -141,8 +141,9 @@ def test_symbol_and_requires_items(trio):
 def test_the_same_task_twice_takes_two_robots(trio):
     # The second X gets R1's runner-up R2 (1/3); a third has only R1 and R2, both busy.
     result = dispatch(trio, ["X", "X", "X"])
-    assert [(a["task"], a["robot"]) for a in result.assignments] == [("X", "R1"), ("X", "R2")]
-    assert result.waiting == [{"task": "X", "robot": "R1", "reason": busy("R1", "X")}]
+    assert [(a["task"], a["robot"]) for a in result.assignments] == [("X", "R1"),
+                                                                      ("X#2", "R2")]
+    assert result.waiting == [{"task": "X#3", "robot": "R1", "reason": busy("R1", "X")}]
     assert result.total_coverage == pytest.approx(1.0)
 
 
@@ -442,5 +443,11 @@ def test_coverages_match_the_capability_weights(trio):
     result = dispatch(trio, [{"requires": {"a": 0.5, "c": 1.0}}] * 2)
     assert result.assignments == [
         {"task": "a+c", "robot": "R2", "coverage": pytest.approx(2 / 3)},
-        {"task": "a+c", "robot": "R1", "coverage": pytest.approx(1 / 3)}]
+        {"task": "a+c#2", "robot": "R1", "coverage": pytest.approx(1 / 3)}]
     assert result.total_coverage == pytest.approx(1.0)
+
+
+def test_repeated_tasks_are_told_apart(paper):
+    d = dispatch(paper, ["Door", "Door", {"symbol": "Door"}, "Door"])
+    labels = [a["task"] for a in d.assignments] + [w["task"] for w in d.waiting]
+    assert sorted(labels) == ["Door", "Door#2", "Door#3", "symbol:Door"]

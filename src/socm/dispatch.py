@@ -219,7 +219,8 @@ class Dispatch:
     assignments : list of dict
         ``{"task", "robot", "coverage"}`` for every task that got a robot, in
         the order of the tasks: its label (the task id, ``symbol:ID`` or the
-        required features joined with ``+``), the robot's name and its weighted
+        required features joined with ``+``; ``#2``, ``#3``... on a label's
+        repeats), the robot's name and its weighted
         coverage of the task's requirements.
     waiting : list of dict
         ``{"task", "robot", "reason"}`` for every task left without a robot,
@@ -261,6 +262,16 @@ def _label(query: dict) -> str:
     if kind == "symbol":
         return f"symbol:{value}"
     return "+".join(value)
+
+
+def _unique(labels: list[str]) -> list[str]:
+    """Labels told apart: a label's second and later occurrences get ``#2``, ``#3``..."""
+    seen: dict[str, int] = {}
+    out = []
+    for label in labels:
+        seen[label] = seen.get(label, 0) + 1
+        out.append(label if seen[label] == 1 else f"{label}#{seen[label]}")
+    return out
 
 
 def dispatch(model: SOCM | Ensemble, queries: Sequence[dict | str], optimal: bool = False,
@@ -318,7 +329,7 @@ def dispatch(model: SOCM | Ensemble, queries: Sequence[dict | str], optimal: boo
     R = np.array([attribute_code(scn, r) for r in requirements])
     cov = coverage(R, capability_matrix(scn))
     robot = hungarian(cov) if optimal else sequential(rank, cov > 0)
-    labels = [_label(q) for q in normalized]
+    labels = _unique([_label(q) for q in normalized])
     names = scn.robot_names
     holder = {int(j): labels[i] for i, j in enumerate(robot) if j >= 0}
     assignments, waiting = [], []
