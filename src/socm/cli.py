@@ -299,10 +299,7 @@ def train_cmd(
     seconds = time.perf_counter() - start
     model.save(output)
     X = task_inputs(scn)
-    table = Table(title=f"trained '{scn.name}' -> {output}")
-    table.add_column("")
-    table.add_column("value")
-    for key, value in (
+    _print_pairs(f"trained '{scn.name}' -> {output}", [
         ("lattice", "{} x {}".format(*model.lattice_shape)),
         ("algorithm", algorithm.value),
         ("iterations", str(iterations)),
@@ -312,7 +309,15 @@ def train_cmd(
         ("quantization error", f"{model.map_.quantization_error(X):.4f}"),
         ("topographic error", f"{model.map_.topographic_error(X):.4f}"),
         ("training time", f"{seconds * 1e3:.1f} ms (with loading the compiled code)"),
-    ):
+    ])
+
+
+def _print_pairs(title: str, rows: list[tuple[str, str]]) -> None:
+    """A two-column table of names and values, as ``train`` and ``allocate`` print."""
+    table = Table(title=title)
+    table.add_column("")
+    table.add_column("value")
+    for key, value in rows:
         table.add_row(key, value)
     out.print(table)
 
@@ -329,10 +334,7 @@ def _train_ensemble(scn, output: Path, seed: int, params: dict, n_maps: int, boo
     X = task_inputs(scn)
     qe = [m.map_.quantization_error(X) for m in model.members_]
     te = [m.map_.topographic_error(X) for m in model.members_]
-    table = Table(title=f"trained an ensemble on '{scn.name}' -> {output}")
-    table.add_column("")
-    table.add_column("value")
-    for key, value in (
+    _print_pairs(f"trained an ensemble on '{scn.name}' -> {output}", [
         ("maps", f"{len(model.members_)} of {n_maps} trained" + (" (bootstrap)" if bootstrap
                                                                  else "")),
         ("lattice", "{} x {}".format(*model.members_[0].lattice_shape)),
@@ -342,9 +344,7 @@ def _train_ensemble(scn, output: Path, seed: int, params: dict, n_maps: int, boo
         ("topographic error", f"{min(te):.4f} .. {max(te):.4f}"),
         ("trained on", scheduler or f"{jobs} threads"),
         ("training time", f"{seconds * 1e3:.1f} ms (with loading the compiled code)"),
-    ):
-        table.add_row(key, value)
-    out.print(table)
+    ])
 
 
 @app.command("allocate")
@@ -370,10 +370,8 @@ def allocate_cmd(
         return
     consensus = getattr(result, "confidence", None)
     a = result if consensus is None else result.allocation
-    table = Table(title=f"allocation of {next(iter(query))} "
-                        f"{_weights_text(a.given) if requires else next(iter(query.values()))}")
-    table.add_column("")
-    table.add_column("value")
+    title = (f"allocation of {next(iter(query))} "
+             f"{_weights_text(a.given) if requires else next(iter(query.values()))}")
     rows = [("robot", a.robot if a.robot is not None else "nobody"),
             ("method", a.method), ("policy", a.policy),
             ("team", ", ".join(a.team) or "nobody"),
@@ -393,9 +391,7 @@ def allocate_cmd(
             f"; {alt['robot'] or 'nobody'} {alt['share']:.0%}" for alt in result.alternatives)))
     rows.append(("ranking", ", ".join(f"{r['robot']} (coverage {r['coverage']:.3f}, distance "
                                       f"{r['distance']:.3f})" for r in a.ranking)))
-    for key, value in rows:
-        table.add_row(key, value)
-    out.print(table)
+    _print_pairs(title, rows)
 
 
 @app.command("show")
