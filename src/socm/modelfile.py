@@ -90,7 +90,7 @@ def _read_members(path: Path) -> dict[str, np.ndarray]:
             if missing:
                 raise ModelFileError(f"{path}: damaged socm model file (missing "
                                      f"{', '.join(missing)})")
-            for m in wanted:  # before anything is allocated for them
+            for m in wanted[1:]:  # before anything is allocated ("format" is checked)
                 _check_header(path, data.zip, m)
             return {m: data[m] for m in wanted}
     except ModelFileError:
