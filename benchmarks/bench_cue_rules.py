@@ -13,6 +13,10 @@ oracle for the whole task of three rules, by cue kind:
 - ``map, soft``: the same with every unit weighted by ``exp(-d / 0.05)``;
 - ``socm``: the rule ``socm`` ships (``socm.core.cue``: a posterior over the
   learned tasks, the robot most probably among the best);
+- ``kinds known``: the same choice on the posterior of a rule told how the bench
+  draws its cues (one of its three kinds, equally likely, not which): a
+  reference, not a rule to ship, since it assumes how much a cue leaves out;
+- ``nearest_task``, the map-free lookup, and the Bayes ceiling (told the kind too);
 
 and the share of learned tasks that label at least one unit of the map.
 """
@@ -28,7 +32,14 @@ from socm.core.allocation import coverage, oracle_sets
 from socm.core.encoding import capability_matrix, requirement_matrix
 from socm.core.scenario import builtin
 from socm.research.bench import FULL
-from socm.research.cues import CUE_KINDS, draw_cues
+from socm.research.cues import (
+    CUE_KINDS,
+    all_cues,
+    bayes_ceiling,
+    draw_cues,
+    likelihood,
+    nearest_task,
+)
 from socm.research.generate import generate_scenario
 
 
@@ -46,37 +57,59 @@ def map_rule(model: SOCM, S: np.ndarray, C: np.ndarray, tau: float | None) -> np
     return np.argmax(coverage(completed, C), axis=1)
 
 
+def kinds_known_rule(S: np.ndarray, R: np.ndarray, best: np.ndarray) -> np.ndarray:
+    present = (R > 0).astype(np.float64)
+    like = sum(likelihood(kind, S, present) for kind in CUE_KINDS)
+    return np.argmax((like / like.sum(axis=1, keepdims=True)) @ best, axis=1)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, default=3)
     args = parser.parse_args()
-    groups = {"paper": [(builtin("paper"), 0)], "field": [(builtin("field"), 0)],
-              "generated": [(generate_scenario(**s), 20_000 + s["seed"]) for s in FULL.scenarios]}
-    print(f"{'group':10} {'kind':13} {'map BMU':>8} {'map, soft':>10} {'socm':>6}  "
-          "tasks on the map")
+    # as socm bench: paper and field ask every cue the process can draw, weighted by its
+    # probability (exact); the generated scenarios, the cues drawn from their seed
+    groups = {"paper": [(builtin("paper"), 0, True)], "field": [(builtin("field"), 0, True)],
+              "generated": [(generate_scenario(**s), 20_000 + s["seed"], False)
+                            for s in FULL.scenarios]}
+    names = ("bmu", "soft", "socm", "known", "nearest", "ceiling")
+    print(f"{'group':10} {'kind':13} {'map BMU':>8} {'map, soft':>10} {'socm':>6} "
+          f"{'kinds known':>12} {'nearest_task':>13} {'ceiling':>8}  tasks on the map")
     for group, cases in groups.items():
-        scores = {k: {"bmu": [], "soft": [], "socm": []} for k in CUE_KINDS}
+        scores = {k: {name: [] for name in names} for k in CUE_KINDS}
         labelled = []
-        for scn, draw_seed in cases:
+        for scn, draw_seed, exact in cases:
             R, C = requirement_matrix(scn), capability_matrix(scn)
-            best = oracle_sets(coverage(R, C))
+            cover = coverage(R, C)
+            best = oracle_sets(cover)
             rng = np.random.default_rng(draw_seed)
-            cues = {kind: draw_cues(R, kind, 4, rng) for kind in CUE_KINDS}
+            cues = {}
+            for kind in CUE_KINDS:
+                tasks, S = draw_cues(R, kind, 4, rng)
+                every = all_cues(kind, R) if exact else None
+                cues[kind] = (tasks, S, np.full(len(tasks), 1 / max(len(tasks), 1))) \
+                    if every is None else every
+            for kind, (tasks, S, w) in cues.items():
+                if len(tasks):  # the map-free rows: once a scenario, weighted like a seed
+                    row = scores[kind]
+                    row["known"] += [w @ best[tasks, kinds_known_rule(S, R, best)]] * args.seeds
+                    row["nearest"] += [w @ best[tasks, nearest_task(S, R, cover)]] * args.seeds
+                    row["ceiling"] += [bayes_ceiling(kind, R, best, S)[0]] * args.seeds
             for seed in range(args.seeds):
                 model = SOCM(random_state=seed).fit(scn)
                 labelled.append(len(set(model.labels_.tolist())) / len(scn.tasks))
-                for kind, (tasks, S) in cues.items():
+                for kind, (tasks, S, w) in cues.items():
                     if not len(tasks):
                         continue
                     for name, robots in (("bmu", map_rule(model, S, C, None)),
                                          ("soft", map_rule(model, S, C, 0.05)),
                                          ("socm", model.allocate_many(cue=S).robot)):
-                        scores[kind][name].append(best[tasks, robots].mean())
+                        scores[kind][name].append(w @ best[tasks, robots])
         for kind in CUE_KINDS:
             s = {k: np.mean(v) for k, v in scores[kind].items()}
-            print(f"{group:10} {kind:13} {s['bmu']:8.3f} {s['soft']:10.3f} {s['socm']:6.3f}  "
+            print(f"{group:10} {kind:13} {s['bmu']:8.3f} {s['soft']:10.3f} {s['socm']:6.3f} "
+                  f"{s['known']:12.3f} {s['nearest']:13.3f} {s['ceiling']:8.3f}  "
                   f"{np.mean(labelled):.0%}")
-
 
 if __name__ == "__main__":
     main()

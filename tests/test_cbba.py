@@ -130,6 +130,14 @@ def test_roles_of_one_group_cost_one_trip_and_one_duration():
     assert r.arrivals == [[1.0, 3.0, 7.0]]
 
 
+def test_items_of_no_duration_are_visits():
+    r = cbba([[True, True]], [2, 1], [0.0, 0.0], [0, 1], [0], [0.0], on_a_line(0, 1, 2))
+    assert r.paths == [[1, 0]] and r.arrivals == [[1.0, 2.0]]  # the near one, then on
+    # nothing takes time at all: the default scale cannot come from durations or travel
+    r = cbba([[True]], [0], [0.0], [0], [0], [0.0], on_a_line(0))
+    assert r.paths == [[0]] and r.arrivals == [[0.0]] and r.bids[0] > 0
+
+
 def test_roles_of_one_task_can_go_to_different_agents_unsynchronised():
     # one role each: agent 1 arrives later than agent 0, and CBBA leaves it so
     r = cbba([[True, False], [False, True]], [1, 1], [1.0, 1.0], [4, 4], [0, 2], [0.0, 3.0],
@@ -339,7 +347,7 @@ GOOD = dict(capable=np.ones((2, 2), dtype=bool), item_place=[1, 2], item_duratio
     ({"item_place": [1]}, "item_place"),
     ({"item_place": [1, 3]}, "item_place"),
     ({"item_place": [1.0, 2.0]}, "item_place"),
-    ({"item_duration": [1.0, 0.0]}, "item_duration"),
+    ({"item_duration": [1.0, -1.0]}, "item_duration"),
     ({"item_duration": [1.0, np.nan]}, "item_duration"),
     ({"item_group": [0, 1, 2]}, "item_group"),
     ({"item_group": [0, 0]}, "item_group"),  # one group at two places

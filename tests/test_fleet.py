@@ -227,7 +227,12 @@ def test_ended_tasks_past_the_bound_leave_memory_and_read_back_from_their_events
     def from_log(task_id):
         return TaskState.replayed([e for e in log if e.task == task_id])
 
-    fleet = Fleet(paper, keep_finished=2, load_task=from_log)
+    def from_requests(request_id):
+        made = [e.task for e in log if e.type == "task_submitted"
+                and e.data["request_id"] == request_id]
+        return made[0] if made else None
+
+    fleet = Fleet(paper, keep_finished=2, load_task=from_log, find_request=from_requests)
     for name in PAPER_ROBOTS:
         log += fleet.register_robot(name, PAPER_ROBOTS[name], now=0.0)
     ended = []
@@ -244,6 +249,7 @@ def test_ended_tasks_past_the_bound_leave_memory_and_read_back_from_their_events
     for before in ended:  # each reads back as it was, held or not
         assert fleet.task(before["booking"]["id"]).to_dict() == before
     assert fleet.task("task-2").status == "failed" and fleet.task("task-2").reason != ""
+    assert fleet.by_request == {"r2": "task-3", "r3": "task-4"}  # what is held, no more
     again, events = fleet.submit("Door", now=10.0, request_id="r0")  # retried, long ended
     assert events == [] and again.to_dict() == ended[0]
     with pytest.raises(FleetError, match="cannot cancel"):
@@ -256,7 +262,7 @@ def test_ended_tasks_past_the_bound_leave_memory_and_read_back_from_their_events
     copy = Fleet(paper, keep_finished=2, load_task=from_log)
     for event in log:
         copy.apply(event)
-    assert list(copy.tasks) == list(fleet.tasks)
+    assert list(copy.tasks) == list(fleet.tasks) and copy.by_request == fleet.by_request
     assert [copy.task(t).to_dict() for t in ("task-1", "task-5")] == \
         [fleet.task(t).to_dict() for t in ("task-1", "task-5")]
 

@@ -167,6 +167,7 @@ def test_ended_tasks_past_the_memory_bound_are_served_from_the_log(tmp_path, mod
         for before in ended:
             r = svc.call("GET", f"/tasks/{before['booking']['id']}")
             assert r.status_code == 200 and r.json() == before
+        assert svc.store.fleet.by_request == {"r-2": "task-3", "r-3": "task-4"}
         again = svc.call("POST", "/tasks", "operator", json={"task": "Door",
                                                             "request_id": "r-0"})
         assert again.status_code == 200 and again.json() == ended[0]
@@ -176,6 +177,16 @@ def test_ended_tasks_past_the_memory_bound_are_served_from_the_log(tmp_path, mod
         assert [t["booking"]["id"] for t in page] == ["task-3"]
     finally:
         svc.close()
+    store = FleetStore(f"sqlite:///{tmp_path / 'fleet.db'}", clock=Clock(svc.clock.now + 5))
+    store.open(model_files["paper"].read_bytes())
+    try:  # after a restart the replayed fleet holds as little, and a retry still finds its task
+        assert store.fleet.by_request == {"r-2": "task-3", "r-3": "task-4"}
+        with TestClient(create_app(store, sweep_every=3600)) as http:
+            again = http.post("/tasks", headers={"Authorization": f"Bearer {svc.admin}"},
+                              json={"task": "Door", "request_id": "r-1"})
+        assert again.status_code == 200 and again.json() == ended[1]
+    finally:
+        store.close()
 
 
 def test_queries_policies_and_the_task_list(service):
@@ -468,4 +479,22 @@ def test_the_migrations_build_the_tables_the_code_declares(tmp_path):
         upgrade(conn)
         diff = compare_metadata(MigrationContext.configure(conn), metadata)
     assert diff == []
+    engine.dispose()
+
+
+def test_the_requests_migration_keeps_the_request_ids_already_logged(tmp_path):
+    from socm.service import db as tables
+
+    engine = sa.create_engine(f"sqlite:///{tmp_path / 'm.db'}")
+    with engine.begin() as conn:
+        upgrade(conn, "0001")
+        conn.execute(tables.events.insert(), [
+            {"type": "task_submitted", "time": 1.0, "task": "task-1", "reason": "submitted",
+             "data": {"number": 1, "request_id": "r-1"}},
+            {"type": "task_submitted", "time": 2.0, "task": "task-2", "reason": "submitted",
+             "data": {"number": 2, "request_id": None}},
+            {"type": "task_completed", "time": 3.0, "task": "task-1", "reason": "done",
+             "data": {}}])
+        upgrade(conn)
+        assert conn.execute(sa.select(tables.requests)).all() == [("r-1", "task-1")]
     engine.dispose()

@@ -306,6 +306,20 @@ def test_socm_holds_a_task_for_a_busy_robot_that_will_be_there_sooner():
     assert (failed.completed, failed.lost, failed.makespan) == (2, 0, 220.0)
 
 
+@pytest.mark.parametrize("allocator", ["socm", "ssi", "cbba"])
+def test_tasks_of_no_duration_are_visits(allocator):
+    from socm.research.simulate import SimRobot, SimTask
+
+    robots = (SimRobot("robot_0", {"a": 1.0}, 0), SimRobot("robot_1", {"a": 1.0}, 3))
+    tasks = (SimTask("task_1", 1, 0.0, {"a": 1.0}), SimTask("task_2", 2, 0.0, {"a": 1.0}))
+    mission = Mission(robots, tasks, ("a",), coords=np.array([[0.0, 0], [0, 0], [5, 0],
+                                                              [100, 0]]))
+    r = simulate(mission, allocator)  # robot 0 does both on its way: there at 0, then 5
+    assert [(s["robots"], s["start"]) for s in r.schedule] == [(["robot_0"], 0.0),
+                                                               (["robot_0"], 5.0)]
+    assert (r.completed, r.makespan, r.travel) == (2, 5.0, 5.0)
+
+
 def test_a_battery_sends_robots_to_charge_by_the_rule():
     from socm.research.simulate import Battery
 

@@ -20,7 +20,7 @@ MAX_SEEDS = 10_000
 
 @app.command("reproduce")
 def reproduce_cmd(
-    out_dir: Annotated[Path, typer.Option("--out", help="Directory for figures and reports.")
+    out_dir: Annotated[Path, typer.Option("-o", "--out", help="Directory for figures and reports.")
                        ] = Path("reproduction"),
     seed: Annotated[int, typer.Option(min=0, help="Seed of the reported run.")] = 0,
     seeds: Annotated[int, typer.Option(min=0, max=MAX_SEEDS,
@@ -54,7 +54,7 @@ def reproduce_cmd(
 def bench_cmd(
     quick: Annotated[bool, typer.Option("--quick", help="A small run (under a minute).")
                      ] = False,
-    out_dir: Annotated[Path, typer.Option("--out", help="Directory for bench.md, bench.json "
+    out_dir: Annotated[Path, typer.Option("-o", "--out", help="Directory for bench.md, bench.json "
                                                         "and the plots.")] = Path("bench"),
     as_json: JsonOpt = False,
 ) -> None:

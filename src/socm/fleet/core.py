@@ -200,6 +200,8 @@ class Fleet:
     it holds at most that many ended tasks (the first ended leave first), and
     :meth:`task` reads a task that left back with ``load_task(task_id)`` (the
     service reads its events from the database). Open tasks are always held.
+    The ``request_id`` of a task that left is forgotten too; ``find_request``
+    (request id -> task id or ``None``) finds it when a client retries late.
 
     With ``auto_dispatch=False`` the fleet sends no task on its own: another
     allocator (an auction, a planner) decides, and :meth:`assign` carries its
@@ -209,6 +211,7 @@ class Fleet:
     def __init__(self, model: Allocator, heartbeat_timeout: float = 30.0, *,
                  keep_finished: int | None = None,
                  load_task: Callable[[str], TaskState] | None = None,
+                 find_request: Callable[[str], str | None] | None = None,
                  auto_dispatch: bool = True):
         if not (isinstance(heartbeat_timeout, int | float) and heartbeat_timeout > 0):
             raise InputError(f"heartbeat_timeout must be a number > 0, got "
@@ -229,6 +232,7 @@ class Fleet:
         # query -> its allocation on the live model: tasks asking the same share it
         self._allocations: dict[Query, object] = {}
         self.keep_finished, self._load_task = keep_finished, load_task
+        self._find_request = find_request
         self.auto_dispatch = auto_dispatch
         self._finished: deque[str] = deque()  # ended tasks held, the first ended first
 
@@ -322,8 +326,12 @@ class Fleet:
                ) -> tuple[TaskState, list[Event]]:
         """A new task; the same ``request_id`` again returns the first task and does
         nothing (a client may retry safely). Errors about the query are at ``loc``."""
-        if request_id is not None and request_id in self.by_request:
-            return self.task(self.by_request[request_id]), []
+        if request_id is not None:
+            known = self.by_request.get(request_id)
+            if known is None and self._find_request is not None:
+                known = self._find_request(request_id)
+            if known is not None:
+                return self.task(known), []
         q = Query.parse(query, loc)
         scn = self.model.scenario_
         q.check(scn.task_ids, scn.feature_names, loc)
@@ -585,7 +593,8 @@ class Fleet:
             return
         self._finished.append(task_id)
         while len(self._finished) > self.keep_finished:
-            del self.tasks[self._finished.popleft()]
+            gone = self.tasks.pop(self._finished.popleft())
+            self.by_request.pop(gone.request_id, None)  # find_request finds it from now on
 
     def _left(self, task_id: str) -> bool:
         """Was ``task_id`` a task of this fleet (ids are ``task-<number>``) no longer held?"""

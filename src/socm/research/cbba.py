@@ -245,8 +245,8 @@ def cbba(capable, item_place, item_duration, item_group, agent_place, agent_time
     ``agent_time``. ``max_bundle``: most items per agent (None: no limit). ``neighbours``:
     symmetric, connected communication graph (None: everyone hears everyone).
     ``time_scale`` (None: the mean item duration plus the mean travel time between the
-    places in use). ``max_rounds`` (None: ``2 * (n_items + 1) * diameter``, well above the
-    paper's convergence bound of ``n_items * diameter``).
+    places in use, or 1 where both are 0). ``max_rounds`` (None: ``2 * (n_items + 1) *
+    diameter``, well above the paper's convergence bound of ``n_items * diameter``).
     """
     capable = _array("capable", capable, (None, None), "b")
     n_agents, n_items = capable.shape
@@ -262,8 +262,8 @@ def cbba(capable, item_place, item_duration, item_group, agent_place, agent_time
     for name, where in (("item_place", place), ("agent_place", agent_place)):
         if ((where < 0) | (where >= n_places)).any():
             raise ValueError(f"{name}: indices must lie in 0..{n_places - 1}")
-    if (duration <= 0).any():
-        raise ValueError("item_duration: durations must be > 0")
+    if (duration < 0).any():
+        raise ValueError("item_duration: durations must be >= 0")
     _, first, inverse = np.unique(group, return_index=True, return_inverse=True)
     if (place != place[first][inverse]).any() or (duration != duration[first][inverse]).any():
         raise ValueError("item_group: the items of one group must share place and duration")
@@ -275,7 +275,8 @@ def cbba(capable, item_place, item_duration, item_group, agent_place, agent_time
     if time_scale is None:
         used = np.unique(np.concatenate((place, agent_place)))
         hops = travel[np.ix_(used, used)][~np.eye(len(used), dtype=bool)]
-        time_scale = (duration.mean() if n_items else 1.0) + (hops.mean() if hops.size else 0.0)
+        time_scale = (duration.mean() if n_items else 0.0) + (hops.mean() if hops.size else 0.0)
+        time_scale = time_scale or 1.0  # nothing takes time: any scale ranks alike
     if not (np.isfinite(time_scale) and time_scale > 0):
         raise ValueError("time_scale: must be a finite number > 0")
     if neighbours is None:

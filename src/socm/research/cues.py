@@ -25,8 +25,8 @@ import numpy as np
 
 from ..core.allocation import coverage
 
-__all__ = ["CUE_KINDS", "MAX_ENUMERATED", "bayes_ceiling", "draw_cues", "nearest_task",
-           "stated_oracle"]
+__all__ = ["CUE_KINDS", "MAX_ENUMERATED", "bayes_ceiling", "draw_cues", "likelihood",
+           "nearest_task", "stated_oracle"]
 
 CUE_KINDS = ("partial_1", "partial_half", "noisy")
 #: Cues enumerated at most per scenario and kind for the exact ceiling.
@@ -59,7 +59,7 @@ def draw_cues(R: np.ndarray, kind: str, per_task: int, rng: np.random.Generator
     return np.array(tasks, dtype=np.int64), np.array(rows).reshape(-1, n_features)
 
 
-def _likelihood(kind: str, S: np.ndarray, P: np.ndarray) -> np.ndarray:
+def likelihood(kind: str, S: np.ndarray, P: np.ndarray) -> np.ndarray:
     """P(cue | task) under the drawing process (cues x tasks), from presence patterns."""
     stated = (S > 0).astype(np.float64)
     n = P.sum(axis=1)[None, :]
@@ -78,7 +78,7 @@ def _likelihood(kind: str, S: np.ndarray, P: np.ndarray) -> np.ndarray:
 def _expected_agreement(kind: str, S: np.ndarray, P: np.ndarray, best: np.ndarray
                         ) -> np.ndarray:
     """For each cue: the chance that the Bayes choice is a best robot of the task meant."""
-    like = _likelihood(kind, S, P)
+    like = likelihood(kind, S, P)
     posterior = like / like.sum(axis=1, keepdims=True)
     return (posterior @ best.astype(np.float64)).max(axis=1)
 

@@ -2,9 +2,10 @@
 
 The event log is the truth: ``events`` holds every change of the fleet, in
 the order it was committed (``seq``); a process rebuilds its fleet by
-replaying it. Beside it: ``heartbeats`` (a robot's last report, which needs no
-event when nothing else changed), ``tokens`` (hashes only) and ``models`` (the
-model files served, newest last).
+replaying it. Beside it: ``requests`` (a task's ``request_id``, so a retry
+finds a task the fleet no longer holds in memory), ``heartbeats`` (a robot's
+last report, which needs no event when nothing else changed), ``tokens``
+(hashes only) and ``models`` (the model files served, newest last).
 """
 
 from __future__ import annotations
@@ -13,7 +14,8 @@ import sqlalchemy as sa
 
 from ..core.errors import InputError
 
-__all__ = ["checkpoint", "connect", "events", "heartbeats", "metadata", "models", "tokens"]
+__all__ = ["checkpoint", "connect", "events", "heartbeats", "metadata", "models", "requests",
+           "tokens"]
 
 metadata = sa.MetaData()
 
@@ -29,6 +31,11 @@ events = sa.Table(
     sa.Column("task", sa.String(40), index=True),  # a task read back by its events
     sa.Column("reason", sa.Text, nullable=False),
     sa.Column("data", sa.JSON, nullable=False),
+)
+requests = sa.Table(
+    "requests", metadata,
+    sa.Column("request_id", sa.String(200), primary_key=True),
+    sa.Column("task", sa.String(40), nullable=False),
 )
 heartbeats = sa.Table(
     "heartbeats", metadata,

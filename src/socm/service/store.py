@@ -327,7 +327,8 @@ class FleetStore:
                 .limit(1)).scalar_one()
             self.model_id = last["model_id"]
             self.fleet = Fleet(self._load_model(conn, self.model_id), self.heartbeat_timeout,
-                               keep_finished=KEEP_FINISHED, load_task=self._stored_task)
+                               keep_finished=KEEP_FINISHED, load_task=self._stored_task,
+                               find_request=self._stored_request)
             for row in conn.execute(sa.select(db.events).order_by(db.events.c.seq)):
                 self.fleet.apply(_event(row))
             self._refresh_heartbeats(conn)
@@ -346,6 +347,13 @@ class FleetStore:
             rows = conn.execute(sa.select(db.events).where(db.events.c.task == task_id)
                                 .order_by(db.events.c.seq)).all()
         return TaskState.replayed([_event(row) for row in rows])
+
+    def _stored_request(self, request_id: str) -> str | None:
+        """The task a ``request_id`` made, for a task the fleet no longer holds. The
+        write lock is held and the fleet caught up, so the table is current."""
+        with self.read_engine.connect() as conn:
+            return conn.execute(sa.select(db.requests.c.task).where(
+                db.requests.c.request_id == request_id)).scalar()
 
     def _refresh_heartbeats(self, conn: sa.Connection) -> None:
         robots = self.fleet.robots
@@ -373,6 +381,10 @@ class FleetStore:
                  "task": e.task, "reason": e.reason, "data": e.data}
                 for i, e in enumerate(new, 1)]
         conn.execute(db.events.insert(), rows)
+        asked = [{"request_id": e.data["request_id"], "task": e.task} for e in new
+                 if e.type == "task_submitted" and e.data.get("request_id") is not None]
+        if asked:
+            conn.execute(db.requests.insert(), asked)
         if self.fleet is not None:
             self.fleet.seq = last + len(new)
 
