@@ -41,6 +41,34 @@ def test_the_posterior_by_hand():
     assert_allclose(completed, [1.0, p[0] + p[1], p[1], p[2]], rtol=1e-12)
 
 
+def test_a_cue_is_judged_on_what_the_task_meant_more_likely_than_not_requires():
+    # Features A B C D; T0 = {A, B/2}, T1 = {A, B, C}, T2 = {C, D}; posterior 0.6, 0.3, 0.1
+    R = np.array([[1.0, 0.5, 0, 0], [1, 1, 1, 0], [0, 0, 1, 1]])
+    likely = CueModel(R).likely(np.array([[0.8, 0, 0, 0]]), np.array([[0.6, 0.3, 0.1]]))
+    # A stated (0.8 kept); B required with probability 0.9, at (0.6 x 0.5 + 0.3) / 0.9;
+    # C with 0.4 and D with 0.1: not more likely than not
+    assert_allclose(likely, [[0.8, 2 / 3, 0, 0]], rtol=1e-12)
+
+
+def test_a_cue_is_refused_or_sent_as_its_task_would_be():
+    """Under ``refuse``, a cue that most probably means one task (p > 0.5) lacks what
+    that task lacks, not the small shares other tasks add to its completion."""
+    field = socm.SOCM(random_state=0).fit("field")
+    checked = 0
+    for task in field.scenario_.tasks:
+        if len(task.requires) < 2:
+            continue
+        by_id = field.allocate(task=task.id, policy="refuse")
+        for hidden in task.requires:
+            a = field.allocate(cue=[f for f in task.requires if f != hidden], policy="refuse")
+            top = a.candidates[0]
+            if (top["task"], a.ranking[0]["robot"]) == (task.id, by_id.ranking[0]["robot"]) \
+                    and top["probability"] > 0.5:
+                assert (a.robot, set(a.missing)) == (by_id.robot, set(by_id.missing))
+                checked += 1
+    assert checked == 49  # of the 56 one-hidden cues of the field scenario
+
+
 def test_a_cue_is_completed_and_sent_to_the_robot_most_probably_best(model):
     a = model.allocate(cue=["Fast", "Aquatic"])
     assert a.query == socm.Query.of(cue=["Fast", "Aquatic"])
@@ -92,7 +120,9 @@ def test_one_cue_a_batch_and_the_full_ranking_agree(model):
 def test_cues_from_an_ensemble_a_tasks_file_and_the_command_line(model, cwd, capsys):
     ens = socm.Ensemble(4, random_state=0).fit("paper")
     a = ens.allocate(cue=["Fast", "Aquatic"])
-    assert (a.robot, a.maps, a.confidence) == ("Robot #3", 4, 1.0)
+    one = ens.members_[0].allocate(cue=["Fast", "Aquatic"])
+    assert (a.robot, a.maps, a.consensus) == ("Robot #3", 4, 1.0)
+    assert a.confidence == pytest.approx(one.confidence) and 0.6 < a.confidence < 0.7  # 65%
     assert ens.allocate_many(cue=[["Fast", "Aquatic"]]).robot.tolist() == [2]
     model.save(cwd / "m.npz")
     code, out, _ = run(capsys, "allocate", "m.npz", "--cue", "Fast,Aquatic", "--json")

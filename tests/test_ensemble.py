@@ -69,35 +69,40 @@ def test_consensus_is_stable_across_ensemble_seeds():
 class _Fixed:
     robot: str | None
     confidence: float | None = None
+    consensus: float | None = None
     alternatives: list | None = None
     maps: int | None = None
 
 
 class _Member:
-    """A stand-in map that always answers the same robot."""
+    """A stand-in map that always answers the same robot (with a cue's confidence)."""
 
-    def __init__(self, robot, scenario):
-        self.robot, self.scenario_ = robot, scenario
+    def __init__(self, robot, scenario, confidence=None):
+        self.robot, self.scenario_, self.confidence = robot, scenario, confidence
 
     def allocate(self, query=None, **keywords):
-        return _Fixed(self.robot)
+        return _Fixed(self.robot, self.confidence)
 
 
-def _voting(robots):
+def _voting(robots, confidences=None):
     e = Ensemble(len(robots))
     scn = socm.load_scenario("paper")
-    e.members_ = [_Member(r, scn) for r in robots]
+    e.members_ = [_Member(r, scn, c) for r, c in
+                  zip(robots, confidences or [None] * len(robots), strict=True)]
     return e.allocate(task="Door")
 
 
 def test_vote_counts_shares_and_ties():
     r = _voting(["Robot #3", "Robot #1", "Robot #3", "Robot #2"])
-    assert (r.robot, r.confidence) == ("Robot #3", 0.5)
+    assert (r.robot, r.confidence, r.consensus) == ("Robot #3", 0.5, 0.5)
     assert r.alternatives == [{"robot": "Robot #1", "share": 0.25},
                               {"robot": "Robot #2", "share": 0.25}]
     tie = _voting(["Robot #3", "Robot #2", None, None, "Robot #2", "Robot #3"])
     assert (tie.robot, tie.confidence) == ("Robot #2", pytest.approx(1 / 3))
     assert [a["robot"] for a in tie.alternatives] == ["Robot #3", None]
+    # a cue's answers are as sure as the maps that gave the winner say, times their share
+    cue = _voting(["Robot #3", "Robot #1", "Robot #3", "Robot #3"], [0.8, 0.9, 0.6, 0.7])
+    assert cue.consensus == 0.75 and cue.confidence == pytest.approx(0.75 * 0.7)
 
 
 def test_allocate_many_is_the_vote_of_the_members(paper32):

@@ -259,10 +259,16 @@ def test_ended_tasks_past_the_bound_leave_memory_and_read_back_from_their_events
             fleet.task(unknown_id)
         assert err.value.code == "not_found"
     # a replay of the whole log leaves the same fleet, bound and all
-    copy = Fleet(paper, keep_finished=2, load_task=from_log)
+    copy = Fleet(paper, keep_finished=2, load_task=from_log, find_request=from_requests)
     for event in log:
         copy.apply(event)
     assert list(copy.tasks) == list(fleet.tasks) and copy.by_request == fleet.by_request
+    # without find_request the request ids are all held, so a late retry is still safe
+    holds_all = Fleet(paper, keep_finished=2, load_task=from_log)
+    for event in log:
+        holds_all.apply(event)
+    assert list(holds_all.by_request) == ["r0", "r1", "r2", "r3"]
+    assert holds_all.submit("Door", now=12.0, request_id="r1")[0].id == "task-2"
     assert [copy.task(t).to_dict() for t in ("task-1", "task-5")] == \
         [fleet.task(t).to_dict() for t in ("task-1", "task-5")]
 
@@ -325,3 +331,17 @@ def test_tasks_asking_the_same_share_one_allocation_until_the_fleet_changes(pape
         fleet.submit("Door", now=now)
     fleet.complete(first[0].id, now=7.0)
     assert len(asked) == 2 and asked[1] is not live and asked[1] is fleet.live_model()
+
+
+def test_a_cue_task_is_refused_only_for_what_its_task_likely_needs():
+    """The Rover does Deliver in full; a cue for it recalls small shares of other
+    tasks' features (Aerial, Tracked) that no robot must have to be sent."""
+    field = SOCM(random_state=0).fit("field")
+    fleet = Fleet(field)
+    for robot in field.scenario_.robots:
+        fleet.register_robot(robot.name, robot.capabilities, now=0.0)
+    cue = {"cue": ["Gripper", "GPS", "Payload >10kg"]}
+    assert {"Aerial", "Tracked"} <= field.allocate(cue).requirements.keys()
+    task, _ = fleet.submit(cue, now=1.0, policy="refuse")
+    assert (task.status, task.assigned_to, task.missing) == ("dispatched", ["Rover"], [])
+    assert task.coverage == pytest.approx(field.allocate(cue).coverage)  # of the completion

@@ -493,8 +493,11 @@ def test_the_requests_migration_keeps_the_request_ids_already_logged(tmp_path):
              "data": {"number": 1, "request_id": "r-1"}},
             {"type": "task_submitted", "time": 2.0, "task": "task-2", "reason": "submitted",
              "data": {"number": 2, "request_id": None}},
+            {"type": "task_submitted", "time": 2.5, "task": "task-3", "reason": "submitted",
+             "data": {"number": 3, "request_id": "r-1"}},  # no fleet logs this: the first wins
             {"type": "task_completed", "time": 3.0, "task": "task-1", "reason": "done",
              "data": {}}])
         upgrade(conn)
-        assert conn.execute(sa.select(tables.requests)).all() == [("r-1", "task-1")]
+        assert conn.execute(sa.select(tables.requests)).all() == [
+            (tables.request_key("r-1"), "task-1")]
     engine.dispose()

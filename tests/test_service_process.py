@@ -14,7 +14,7 @@ import time
 import httpx
 import pytest
 from cli_helpers import run
-from service_helpers import PAPER_ROBOTS, Postgres, Server, check_no_double_dispatch
+from service_helpers import PAPER_ROBOTS, Clock, Postgres, Server, check_no_double_dispatch
 
 import socm
 from socm.client import FleetClient
@@ -275,3 +275,37 @@ def test_serve_with_two_workers_on_postgresql(tmp_path, paper_file, postgres):
         check_no_double_dispatch(all_events(server.url, server.token))
     finally:
         server.kill(signal.SIGTERM)
+
+
+def test_any_request_id_finds_its_task_late_on_postgresql(paper_file, postgres, monkeypatch):
+    """PostgreSQL's text takes no NUL: the requests table keys ids by their hash, so any
+    id a client may send is kept, and a retry after its task left memory finds it."""
+    from fastapi.testclient import TestClient
+
+    from socm.service import FleetStore, create_app
+
+    pg, _ = postgres
+    import psycopg
+
+    with psycopg.connect(f"host=127.0.0.1 port={pg.port} user=socm dbname=postgres",
+                         autocommit=True) as conn:
+        conn.execute("CREATE DATABASE requests")
+    monkeypatch.setattr("socm.service.store.KEEP_FINISHED", 1)
+    store = FleetStore(pg.url("requests"), clock=Clock())
+    admin = {"Authorization": f"Bearer {store.open(paper_file.read_bytes())}"}
+    ids = ["a\x00b", "\u00e9" * 200, "r-1"]
+    try:
+        with TestClient(create_app(store, sweep_every=3600)) as http:
+            made = []
+            for rid in ids:
+                r = http.post("/tasks", headers=admin, json={"task": "Door", "request_id": rid})
+                assert r.status_code == 201, r.text
+                made.append(http.post(f"/tasks/{r.json()['booking']['id']}/cancel",
+                                      headers=admin).json())
+            assert len(store.fleet.by_request) == 1  # the last ended task's, no more
+            for rid, before in zip(ids, made, strict=True):
+                again = http.post("/tasks", headers=admin,
+                                  json={"task": "Door", "request_id": rid})
+                assert again.status_code == 200 and again.json() == before
+    finally:
+        store.close()

@@ -203,11 +203,12 @@ def allocate_cmd(
     if a.candidates is not None:
         rows.insert(1, ("likely tasks", ", ".join(f"{c['task']} {c['probability']:.0%}"
                                                   for c in a.candidates[:5]) or "-"))
-        if a.maps is None:
-            rows.insert(2, ("confidence", f"{a.confidence:.0%} that {a.robot} is a "
-                                          "best-coverage robot of the task meant"))
+        rows.insert(2, ("confidence", f"{a.confidence:.0%} that {a.ranking[0]['robot']} is a "
+                                      "best-coverage robot of the task meant"))
+        rows.insert(rows.index(("recalled", weights_text(a.recalled))) + 1,
+                    ("likely needs", weights_text(a.likely)))
     if a.maps is not None:
-        rows.insert(1, ("consensus", f"{a.confidence:.0%} of {a.maps} maps" + "".join(
+        rows.insert(1, ("consensus", f"{a.consensus:.0%} of {a.maps} maps" + "".join(
             f"; {alt['robot'] or 'nobody'} {alt['share']:.0%}" for alt in a.alternatives)))
     rows.append(("ranking", ", ".join(f"{r['robot']} (coverage {r['coverage']:.3f}, distance "
                                       f"{r['distance']:.3f})" for r in a.ranking)))
@@ -276,7 +277,8 @@ def dispatch_cmd(
     model_file: Annotated[Path, typer.Argument(metavar="MODEL", help="A model file (.npz).")],
     tasks_file: Annotated[Path, typer.Argument(
         metavar="TASKS", help="A tasks file (.yaml, .yml or .json): a list under 'tasks:' of "
-                              "task ids, {symbol: ID} and {requires: [features]}.")],
+                              "task ids, {symbol: ID}, {requires: [features]} and "
+                              "{cue: [features]}.")],
     optimal: Annotated[bool, typer.Option(
         "--optimal", help="Assign by the Hungarian method, maximising the total coverage, "
                           "instead of in order.")] = False,

@@ -151,10 +151,14 @@ class Allocation:
         Requirements the query stated, and those recalled from the map (the
         associative method; for a symbol-only query, the task's learned ones).
     requirements : dict
-        What the allocation is judged on: ``given``, or ``recalled`` when
-        nothing was given.
+        What ``coverage`` is of: ``given``, or ``recalled`` when nothing was
+        given; for a cue, both (the completed list).
+    likely : dict or None
+        For a cue: the stated requirements and those the task meant more
+        likely than not requires, at the weight it requires them when it does
+        (:meth:`socm.core.cue.CueModel.likely`).
     covered, missing : list of str
-        Requirements the best-ranked robot has and lacks.
+        Requirements (of :attr:`needs`) the best-ranked robot has and lacks.
     coverage : float
         Weighted coverage of ``requirements`` by the best-ranked robot.
     feasible : bool
@@ -167,8 +171,13 @@ class Allocation:
     nobody_has : list of str
         Requirements no robot at all has.
     confidence : float or None
-        From an ensemble: the share of maps that gave ``robot``; ``None`` from
-        a single map.
+        How sure the answer is. From an ensemble: its ``consensus`` (for a
+        cue, times the mean ``confidence`` of the maps that gave ``robot``);
+        for a cue from a single map, the probability that the best-ranked
+        robot is one of the best-coverage robots of the task meant; ``None``
+        otherwise.
+    consensus : float or None
+        From an ensemble: the share of maps that gave ``robot``.
     alternatives : list of dict or None
         From an ensemble: every other answer as ``{"robot", "share"}``, most
         common first.
@@ -176,9 +185,11 @@ class Allocation:
         From an ensemble: how many maps voted.
     candidates : list of dict or None
         For a cue: the learned tasks it most likely means, as ``{"task",
-        "probability"}``, most likely first. (For a cue from a single map,
-        ``confidence`` is the probability that ``robot`` is one of the
-        best-coverage robots of the task meant.)
+        "probability"}``, most likely first.
+
+    ``covered``, ``missing``, ``feasible`` and the policies judge the robot on
+    :attr:`needs`: ``requirements``, or for a cue ``likely`` (a recalled share
+    of a few percent is no requirement).
     """
 
     query: Query
@@ -200,15 +211,23 @@ class Allocation:
     uncovered: list[str]
     nobody_has: list[str]
     confidence: float | None = None
+    consensus: float | None = None
     alternatives: list[dict] | None = field(default=None, repr=False)
     maps: int | None = None
     candidates: list[dict] | None = field(default=None, repr=False)
+    likely: dict[str, float] | None = field(default=None, repr=False)
+
+    @property
+    def needs(self) -> dict[str, float]:
+        """What the robot is judged on: ``likely`` for a cue, else ``requirements``."""
+        return self.requirements if self.likely is None else self.likely
 
     def to_dict(self) -> dict:
         """The JSON form printed by ``socm allocate --json`` (the consensus fields from an
         ensemble, the candidates of a cue)."""
-        optional = {k: getattr(self, k) for k in ("confidence", "alternatives", "maps",
-                                                   "candidates") if getattr(self, k) is not None}
+        optional = {k: getattr(self, k) for k in ("confidence", "consensus", "alternatives",
+                                                   "maps", "candidates", "likely")
+                    if getattr(self, k) is not None}
         return {
             "robot": self.robot,
             "bmu": list(self.bmu),

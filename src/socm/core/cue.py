@@ -19,7 +19,10 @@ probability (the ``candidates``). The completion of the cue is what it states,
 plus every other feature weighted by the posterior-expected requirement
 weight (the ``recalled`` shares). A robot is then chosen for being most
 probably one of the best-coverage robots of the task meant, then for its
-expected coverage of it (:func:`robot_scores`).
+expected coverage of it. What it lacks (``missing``, ``feasible``, and what
+the ``refuse`` and ``coalition`` policies act on) is judged on the stated
+features and those the task meant more likely than not requires
+(:meth:`CueModel.likely`), not on every recalled share.
 
 Why not a missing-value BMU search on the map with recall around it, as a
 SOM would complete a pattern? Measured (``benchmarks/bench_cue_rules.py``),
@@ -75,6 +78,16 @@ class CueModel:
         S = np.asarray(S, dtype=np.float64)
         recalled = np.where((S <= 0) & (expected >= RECALL_FLOOR), expected, 0.0)
         return np.where(S > 0, S, recalled)
+
+    def likely(self, S: np.ndarray, posterior: np.ndarray) -> np.ndarray:
+        """What a cue's robot is judged on (``missing``, ``feasible``, the policies):
+        the stated weights, and each other feature the task meant more likely than not
+        requires, at the weight it requires when it does (its expected weight given
+        that it is required). A recalled share of a few percent is no requirement."""
+        required = posterior @ self.present
+        given = posterior @ self.R / np.maximum(required, 1e-300)
+        S = np.asarray(S, dtype=np.float64)
+        return np.where(S > 0, S, np.where(required > 0.5, given, 0.0))
 
     def fleet_args(self, best, cover, task_bmus, dist, C, demand) -> tuple:
         """The arguments of ``_kernels.cue_keys``/``cue_top`` after the cues: what each

@@ -211,8 +211,10 @@ class Ensemble(ParamsMixin, Persistent):
         """Every map allocates the query (same arguments as :meth:`SOCM.allocate`);
         the most common robot wins (ties: the robot listed first in the scenario,
         as in :meth:`allocate_many`; "nobody", under ``refuse``, comes last). The
-        result is the first such map's allocation with ``confidence``,
-        ``alternatives`` and ``maps`` set."""
+        result is the first such map's allocation with ``consensus`` (the winner's
+        share of the maps), ``confidence`` (the consensus; for a cue, times the mean
+        confidence of the maps that gave the winner), ``alternatives`` and ``maps``
+        set."""
         self._check_fitted()
         answers = [m.allocate(query, **keywords) for m in self.members_]
         position = {name: i for i, name in enumerate(self.scenario_.robot_names)}
@@ -221,7 +223,10 @@ class Ensemble(ParamsMixin, Persistent):
         winner, k = ordered[0], len(answers)
         first = next(a for a in answers if a.robot == winner)
         alternatives = [{"robot": r, "share": counts[r] / k} for r in ordered[1:]]
-        return dataclasses.replace(first, confidence=counts[winner] / k,
+        share = counts[winner] / k
+        sure = [a.confidence for a in answers if a.robot == winner and a.confidence is not None]
+        return dataclasses.replace(first, consensus=share,
+                                   confidence=share * float(np.mean(sure)) if sure else share,
                                    alternatives=alternatives, maps=k)
 
     def allocate_many(self, requires=None, *, task=None, symbol=None, cue=None,

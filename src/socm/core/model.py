@@ -455,6 +455,7 @@ class SOCM(ParamsMixin, Persistent):
             posterior = self._cues.posterior(stated)
             completed = self._cues.completion(stated, posterior)
             recalled_row = np.where(stated > 0, 0.0, completed)
+            likely_row = self._cues.likely(stated, posterior)[0]
             confidence = float(-keys[0, order[0], 0])
             top = np.argsort(-posterior[0], kind="stable")
             candidates = [{"task": scn.tasks[int(t)].id, "probability": float(posterior[0, t])}
@@ -471,9 +472,13 @@ class SOCM(ParamsMixin, Persistent):
         requirements = ({**given, **recalled} if q.kind == "cue" else given or recalled)
         req = self._code(requirements)[None, :]
         cov = coverage(req, self._capabilities)[0]
+        likely = None if q.kind != "cue" else {**given, **{  # what a cue's robot needs
+            names[f]: float(likely_row[f]) for f in np.flatnonzero((likely_row > 0)
+                                                                   & (stated[0] <= 0))}}
+        needs = requirements if likely is None else likely
         best = scn.robots[int(order[0])]
-        covered, missing = split_coverage(requirements, best.capabilities)
-        team, uncovered, nobody = self._apply_policy(policy, order, requirements, req[0],
+        covered, missing = split_coverage(needs, best.capabilities)
+        team, uncovered, nobody = self._apply_policy(policy, order, needs, self._code(needs),
                                                      missing, max_team)
         distances = self._robot_distances[bmu]
         names = scn.robot_names
@@ -500,6 +505,7 @@ class SOCM(ParamsMixin, Persistent):
             nobody_has=nobody,
             confidence=confidence,
             candidates=candidates,
+            likely=likely,
         )
 
     @cached_property

@@ -200,8 +200,9 @@ class Fleet:
     it holds at most that many ended tasks (the first ended leave first), and
     :meth:`task` reads a task that left back with ``load_task(task_id)`` (the
     service reads its events from the database). Open tasks are always held.
-    The ``request_id`` of a task that left is forgotten too; ``find_request``
-    (request id -> task id or ``None``) finds it when a client retries late.
+    Given ``find_request`` (request id -> task id or ``None``), the request id
+    of a task that left is forgotten too, and looked up that way when a client
+    retries late; without it, request ids are all held.
 
     With ``auto_dispatch=False`` the fleet sends no task on its own: another
     allocator (an auction, a planner) decides, and :meth:`assign` carries its
@@ -233,6 +234,7 @@ class Fleet:
         self._allocations: dict[Query, object] = {}
         self.keep_finished, self._load_task = keep_finished, load_task
         self._find_request = find_request
+        self._forgot_requests = False  # has a request id left memory (ask find_request)?
         self.auto_dispatch = auto_dispatch
         self._finished: deque[str] = deque()  # ended tasks held, the first ended first
 
@@ -328,7 +330,7 @@ class Fleet:
         nothing (a client may retry safely). Errors about the query are at ``loc``."""
         if request_id is not None:
             known = self.by_request.get(request_id)
-            if known is None and self._find_request is not None:
+            if known is None and self._forgot_requests:
                 known = self._find_request(request_id)
             if known is not None:
                 return self.task(known), []
@@ -509,7 +511,7 @@ class Fleet:
 
     def _decide(self, task: TaskState, now: float, free: set[str]) -> Event | None:
         a = self._allocation(task.query)
-        need = a.requirements
+        need = a.needs
         robots = self.robots
         order = [r["robot"] for r in a.ranking]
         free_order = [name for name in order if name in free]
@@ -536,8 +538,8 @@ class Fleet:
     def _dispatched(self, task: TaskState, team: list[str], a, now: float,
                     reason: str) -> Event:
         """The event that sends ``team`` to ``task`` (``a``: its allocation)."""
-        need, robots = a.requirements, self.robots
-        covered = _team_coverage(need, [robots[n].capabilities for n in team])
+        need, robots = a.needs, self.robots
+        covered = _team_coverage(a.requirements, [robots[n].capabilities for n in team])
         missing = [f for f in need if not any(robots[n].capabilities.get(f, 0.0) >= need[f]
                                               for n in team)]
         return Event("task_dispatched", now, robot=team[0], task=task.id, reason=reason,
@@ -594,7 +596,9 @@ class Fleet:
         self._finished.append(task_id)
         while len(self._finished) > self.keep_finished:
             gone = self.tasks.pop(self._finished.popleft())
-            self.by_request.pop(gone.request_id, None)  # find_request finds it from now on
+            if self._find_request is not None and gone.request_id is not None:
+                del self.by_request[gone.request_id]  # find_request finds it from now on
+                self._forgot_requests = True
 
     def _left(self, task_id: str) -> bool:
         """Was ``task_id`` a task of this fleet (ids are ``task-<number>``) no longer held?"""

@@ -10,12 +10,14 @@ last report, which needs no event when nothing else changed), ``tokens``
 
 from __future__ import annotations
 
+import hashlib
+
 import sqlalchemy as sa
 
 from ..core.errors import InputError
 
-__all__ = ["checkpoint", "connect", "events", "heartbeats", "metadata", "models", "requests",
-           "tokens"]
+__all__ = ["checkpoint", "connect", "events", "heartbeats", "metadata", "models", "request_key",
+           "requests", "tokens"]
 
 metadata = sa.MetaData()
 
@@ -34,9 +36,15 @@ events = sa.Table(
 )
 requests = sa.Table(
     "requests", metadata,
-    sa.Column("request_id", sa.String(200), primary_key=True),
+    sa.Column("key", sa.String(64), primary_key=True),  # request_key(request_id)
     sa.Column("task", sa.String(40), nullable=False),
 )
+
+
+def request_key(request_id: str) -> str:
+    """A request id as the ``requests`` table keys it: its SHA-256, in hex. Any id a
+    client may send is stored, in a fixed width (PostgreSQL's text takes no NUL)."""
+    return hashlib.sha256(request_id.encode("utf-8", "surrogatepass")).hexdigest()
 heartbeats = sa.Table(
     "heartbeats", metadata,
     sa.Column("robot", sa.String(200), primary_key=True),

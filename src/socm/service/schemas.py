@@ -193,6 +193,7 @@ class AllocationOut(BaseModel):
     nobody_has: list[str]
     confidence: float | None = None
     candidates: list[dict] | None = None
+    likely: dict[str, float] | None = None
 
 
 class CallerOut(BaseModel):

@@ -349,11 +349,16 @@ class FleetStore:
         return TaskState.replayed([_event(row) for row in rows])
 
     def _stored_request(self, request_id: str) -> str | None:
-        """The task a ``request_id`` made, for a task the fleet no longer holds. The
-        write lock is held and the fleet caught up, so the table is current."""
-        with self.read_engine.connect() as conn:
-            return conn.execute(sa.select(db.requests.c.task).where(
-                db.requests.c.request_id == request_id)).scalar()
+        """The task a ``request_id`` made, for a task the fleet no longer holds. A
+        submit asks, in its write transaction: the table is current (on SQLite,
+        through the driver, as in :meth:`_others_wrote`)."""
+        key, conn = db.request_key(request_id), self._conn
+        if self.postgres:
+            return conn.execute(sa.select(db.requests.c.task)
+                                .where(db.requests.c.key == key)).scalar()
+        row = conn.connection.driver_connection.execute(
+            "SELECT task FROM requests WHERE key = ?", (key,)).fetchone()
+        return None if row is None else row[0]
 
     def _refresh_heartbeats(self, conn: sa.Connection) -> None:
         robots = self.fleet.robots
@@ -381,7 +386,7 @@ class FleetStore:
                  "task": e.task, "reason": e.reason, "data": e.data}
                 for i, e in enumerate(new, 1)]
         conn.execute(db.events.insert(), rows)
-        asked = [{"request_id": e.data["request_id"], "task": e.task} for e in new
+        asked = [{"key": db.request_key(e.data["request_id"]), "task": e.task} for e in new
                  if e.type == "task_submitted" and e.data.get("request_id") is not None]
         if asked:
             conn.execute(db.requests.insert(), asked)
