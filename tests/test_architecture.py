@@ -137,3 +137,17 @@ def test_errors_are_data():
                              "message": exc.message}
     assert str(exc) == f"requires[0]: {exc.message}"
     assert exc.message.startswith("unknown feature 'Camra' (did you mean 'Camera'?)")
+
+
+@pytest.mark.parametrize(("batch", "code", "loc"), [
+    ({"cue": [["Fast"], ["Fast", "Fins"]]}, "unknown_feature", ("cue", 1, 1)),
+    ({"requires": [["Fast"], ["Fast", "Fast"]]}, "duplicate_feature", ("requires", 1, 1)),
+    ({"cue": [[]]}, "empty", ("cue", 0)),
+    ({"requires": [{"Fast": 2.0}]}, "out_of_range", ("requires", 0, "Fast")),
+    ({"task": ["Door", "Nope"]}, "unknown_task", ("task", 1)),
+    ({"symbol": [3]}, "wrong_type", ("symbol", 0)),
+])
+def test_a_batch_s_errors_say_which_row_and_item(batch, code, loc):
+    with pytest.raises(socm.InputError) as info:
+        socm.SOCM(random_state=0).fit("paper").allocate_many(**batch)
+    assert (info.value.code, info.value.loc) == (code, loc)

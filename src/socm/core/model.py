@@ -638,9 +638,8 @@ class SOCM(ParamsMixin, Persistent):
         if isinstance(ids, str):
             raise QueryError(f"{kind} must be a list of task ids, got the string {ids!r}",
                              (kind,), code="wrong_type")
-        idx = np.array([self._task_pos[Query.of(**{kind: t}, loc=(kind, i)).check(
-            self._task_pos, self._feature_col).task_id] for i, t in enumerate(ids)],
-            dtype=np.int64)
+        idx = np.array([self._task_pos[self._row_query(kind, t, i).task_id]
+                        for i, t in enumerate(ids)], dtype=np.int64)
         if task is not None:
             rows = take_rows(self._task_inputs, idx)
             return idx, self._requirements[idx], best_units(rows, self._wT, self._wsq,
@@ -649,6 +648,14 @@ class SOCM(ParamsMixin, Persistent):
                              np.ones(len(idx)), self._wT.shape[0])
         return idx, np.zeros((len(idx), len(scn.features))), best_units(
             symbols, self._wT, self._wsq, normalize=True)
+
+    def _row_query(self, kind: str, row, i: int) -> Query:
+        """Item ``i`` of a batch as a checked query; errors at ``(kind, i, ...)``."""
+        try:
+            return Query.of(**{kind: row}).check(self._task_pos, self._feature_col)
+        except InputError as err:  # located at (kind, item...): put the row in between
+            raise type(err)(err.message, (kind, i, *err.loc[1:]), err.source,
+                            code=err.code) from None
 
     def _requirement_rows(self, rows, kind: str = "requires") -> np.ndarray:
         """Feature-set rows (an array, or a list of feature sets) as a checked matrix."""
@@ -661,8 +668,7 @@ class SOCM(ParamsMixin, Persistent):
                              f"{n_features}) array, one row per query", (kind,),
                              code="wrong_type")
         else:
-            R = np.array([self._code(Query.of(**{kind: r}, loc=(kind, i))
-                                    .check(self._task_pos, self._feature_col).weights)
+            R = np.array([self._code(self._row_query(kind, r, i).weights)
                           for i, r in enumerate(rows)],
                          dtype=np.float64).reshape(-1, n_features)
         if R.ndim != 2 or R.shape[1] != n_features:
