@@ -32,14 +32,7 @@ from socm.core.allocation import coverage, oracle_sets
 from socm.core.encoding import capability_matrix, requirement_matrix
 from socm.core.scenario import builtin
 from socm.research.bench import FULL
-from socm.research.cues import (
-    CUE_KINDS,
-    all_cues,
-    bayes_ceiling,
-    draw_cues,
-    likelihood,
-    nearest_task,
-)
+from socm.research.cues import CUE_KINDS, bayes_ceiling, bench_cues, likelihood, nearest_task
 from socm.research.generate import generate_scenario
 
 
@@ -82,13 +75,7 @@ def main() -> None:
             R, C = requirement_matrix(scn), capability_matrix(scn)
             cover = coverage(R, C)
             best = oracle_sets(cover)
-            rng = np.random.default_rng(draw_seed)
-            cues = {}
-            for kind in CUE_KINDS:
-                tasks, S = draw_cues(R, kind, 4, rng)
-                every = all_cues(kind, R) if exact else None
-                cues[kind] = (tasks, S, np.full(len(tasks), 1 / max(len(tasks), 1))) \
-                    if every is None else every
+            cues = bench_cues(R, 4, draw_seed, exact)
             for kind, (tasks, S, w) in cues.items():
                 if len(tasks):  # the map-free rows: once a scenario, weighted like a seed
                     row = scores[kind]

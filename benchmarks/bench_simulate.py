@@ -13,12 +13,11 @@ dynamic tables are ``socm simulate bench``'s.
 from __future__ import annotations
 
 import argparse
-import time
 
 import numpy as np
 
 from socm.research.missions import generate_mission
-from socm.research.simulate import simulate
+from socm.research.simbench import mission_row
 
 
 def main() -> None:
@@ -34,15 +33,12 @@ def main() -> None:
     print(f"{'allocator':>9} {'run p50':>8} {'run max':>8} {'per decision':>13} "
           f"{'completed':>10} {'wait mean':>10} {'wait p95':>9}")
     for name in ("socm", "greedy"):
-        walls, per = [], []
-        for _ in range(args.repeat):
-            started = time.perf_counter()
-            result = simulate(mission, name)
-            walls.append(time.perf_counter() - started)
-            per.append(result.compute_seconds / max(1, result.decisions))
+        rows = [mission_row(mission, name, seed=0, time_limit=60.0) for _ in range(args.repeat)]
+        walls = [row["wall_seconds"] for row in rows]
+        per, last = np.median([row["compute_per_decision"] for row in rows]), rows[-1]
         print(f"{name:>9} {np.median(walls):>7.1f}s {max(walls):>7.1f}s "
-              f"{np.median(per) * 1e3:>10.2f} ms {result.completed:>10} "
-              f"{result.wait_mean:>9.0f}s {result.wait_p95:>8.0f}s", flush=True)
+              f"{per * 1e3:>10.2f} ms {last['completed']:>10} "
+              f"{last['wait_mean']:>9.0f}s {last['wait_p95']:>8.0f}s", flush=True)
 
 
 if __name__ == "__main__":

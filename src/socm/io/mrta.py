@@ -162,8 +162,9 @@ def read_arrivals(path: str | Path, n_tasks: int) -> list[float]:
         data = read_data(path, builtins=False)
         names = [f"task_{t}" for t in range(1, n_tasks + 1)]
         if isinstance(data, dict):
+            known = set(names)
             for key in data:
-                if key not in names:
+                if key not in known:
                     where = (key,) if isinstance(key, str) and key.isprintable() and \
                         len(key) <= 40 else ()
                     raise InputError(f"no task {describe_value(key)}: tasks are task_1 to "

@@ -283,7 +283,9 @@ def _plan_tail(engine: Engine, name: str, plans: dict[str, list[str]],
     i = engine.index[name]
     here = (int(engine.place[i]), max(engine.now, engine.ready[i]))
     if plans[name] or name not in free:
-        return until.get(name, _plan_end(engine, name, plans[name]) if plans[name] else here)
+        if name in until:
+            return until[name]
+        return _plan_end(engine, name, plans[name]) if plans[name] else here
     return here
 
 
@@ -317,14 +319,18 @@ def _ssi(mission: Mission, engine: Engine, time_limit: float):
 
 
 def _planner(mission: Mission, plan, plans: dict[str, list[str]] | None = None):
-    """The decisions of a planner: ``plan(mission, engine, plans, until)`` adds the
+    """The decisions of a planner: a failed robot's tasks leave the plans
+    (:func:`_drop_failed`), ``plan(mission, engine, plans, until, waiting)`` adds the
     waiting tasks no plan holds to the robots' plans (``until``: where and when each
     plan ends), which are then carried out stop by stop (:func:`_follow_plans`)."""
     plans = plans if plans is not None else {r.name: [] for r in mission.robots}
     until: dict[str, tuple[int, float]] = {}
 
     def decide(engine: Engine) -> int:
-        plan(mission, engine, plans, until)
+        _drop_failed(engine, plans, until)
+        waiting = _unplanned(engine, plans)
+        if waiting:
+            plan(mission, engine, plans, until, waiting)
         return _follow_plans(engine, plans)
     return decide
 
@@ -347,15 +353,10 @@ def _cbba(mission: Mission, engine: Engine, time_limit: float):
 
 
 def _bundles(mission: Mission, engine: Engine, plans: dict[str, list[str]],
-             until: dict[str, tuple[int, float]]) -> None:
-    """One CBBA auction of the waiting tasks' roles no plan holds, among the robots
-    still going."""
+             until: dict[str, tuple[int, float]], waiting: list[SimTask]) -> None:
+    """One CBBA auction of the ``waiting`` tasks' roles, among the robots still going."""
     from .cbba import cbba
 
-    _drop_failed(engine, plans, until)
-    waiting = _unplanned(engine, plans)
-    if not waiting:
-        return
     agents = list(plans)
     free = set(engine.free_robots())
     ends = [_plan_tail(engine, n, plans, until, free) for n in agents]
@@ -372,9 +373,12 @@ def _bundles(mission: Mission, engine: Engine, plans: dict[str, list[str]],
     arrive = {(i, item): at for i, (path, times) in enumerate(zip(won.paths, won.arrivals,
                                                                  strict=True))
               for item, at in zip(path, times, strict=True)}
+    items_of: dict[int, list[int]] = {}
+    for j, (k, _) in enumerate(roles):
+        items_of.setdefault(k, []).append(j)
     planned = []
     for k, spec in enumerate(waiting):
-        items = [j for j, (task, _) in enumerate(roles) if task == k]
+        items = items_of[k]
         if any(won.winners[j] < 0 for j in items):
             continue  # a role nobody can fill now: the next auction
         team = {int(won.winners[j]): arrive[int(won.winners[j]), j] for j in items}
@@ -416,18 +420,16 @@ def _unplanned(engine: Engine, plans: dict[str, list[str]]) -> list[SimTask]:
 
 
 def _auction(mission: Mission, engine: Engine, plans: dict[str, list[str]],
-             until: dict[str, tuple[int, float]]) -> None:
-    """The waiting tasks no plan holds are auctioned one at a time: for each, the
+             until: dict[str, tuple[int, float]], waiting: list[SimTask]) -> None:
+    """The ``waiting`` tasks are auctioned one at a time: for each, the
     robots that together cover it at the least cost bid (a robot's cost: the time it
     could be there, after what it already won, travel included); the task whose team
     would finish it soonest is won and appended to its members' plans, and the
     auction goes on."""
-    _drop_failed(engine, plans, until)
     free = set(engine.free_robots())
-    waiting = _unplanned(engine, plans)
+    ends = {n: _plan_tail(engine, n, plans, until, free) for n in plans}
     while waiting:
         best = None
-        ends = {n: _plan_tail(engine, n, plans, until, free) for n in plans}
         for spec in waiting:
             eta = {n: at + mission.travel_time(place, spec.place)
                    for n, (place, at) in ends.items()}
@@ -443,9 +445,9 @@ def _auction(mission: Mission, engine: Engine, plans: dict[str, list[str]],
         if best is None:
             return
         _, spec, robots, start = best
-        for n in robots:
+        for n in robots:  # only the winners' plans end elsewhere now
             plans[n].append(spec.id)
-            until[n] = (spec.place, start + spec.duration)
+            until[n] = ends[n] = (spec.place, start + spec.duration)
         waiting.remove(spec)
 
 

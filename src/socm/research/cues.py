@@ -25,7 +25,7 @@ import numpy as np
 
 from ..core.allocation import coverage
 
-__all__ = ["CUE_KINDS", "MAX_ENUMERATED", "bayes_ceiling", "draw_cues", "likelihood",
+__all__ = ["CUE_KINDS", "MAX_ENUMERATED", "bayes_ceiling", "bench_cues", "draw_cues", "likelihood",
            "nearest_task", "stated_oracle"]
 
 CUE_KINDS = ("partial_1", "partial_half", "noisy")
@@ -141,6 +141,22 @@ def stated_oracle(S: np.ndarray, C: np.ndarray) -> np.ndarray:
     return np.argmax(coverage(S, C), axis=1)
 
 
+def bench_cues(R: np.ndarray, per_task: int, draw_seed: int, enumerate_all: bool) -> dict:
+    """The cues the bench asks, ``{kind: (tasks, cue rows, weights)}``: ``per_task`` drawn
+    from each task (seeded by ``draw_seed``, weighted alike); with ``enumerate_all``,
+    every cue the process can draw, weighted by its probability, where they number at
+    most :data:`MAX_ENUMERATED`. The draws are made either way, so the seed's stream
+    is the same."""
+    rng = np.random.default_rng(draw_seed)
+    out = {}
+    for kind in CUE_KINDS:
+        tasks, S = draw_cues(R, kind, per_task, rng)
+        everything = all_cues(kind, R) if enumerate_all else None
+        out[kind] = (tasks, S, np.full(len(tasks), 1.0 / max(len(tasks), 1))) \
+            if everything is None else everything
+    return out
+
+
 #: The methods of the cue table: socm's completion (``socm``), the paper's domain rule
 #: on the cue (``socm_domain``), the cue asked as a complete requirement list
 #: (``socm_requires``), an ensemble's consensus, cosine to the robots (``direct``),
@@ -164,14 +180,9 @@ def evaluate_cues(scenario, seeds: int, per_task: int, draw_seed: int,
     R, C = requirement_matrix(scenario), capability_matrix(scenario)
     cover = coverage(R, C)
     best = cover >= cover.max(axis=1, keepdims=True) - 1e-12
-    rng = np.random.default_rng(draw_seed)
-    cues, weights = {}, {}
-    for kind in CUE_KINDS:
-        drawn = draw_cues(R, kind, per_task, rng)
-        everything = all_cues(kind, R) if enumerate_all else None
-        cues[kind] = drawn if everything is None else everything[:2]
-        n = len(cues[kind][0])
-        weights[kind] = np.full(n, 1.0 / max(n, 1)) if everything is None else everything[2]
+    asked = bench_cues(R, per_task, draw_seed, enumerate_all)
+    cues = {kind: (tasks, S) for kind, (tasks, S, _) in asked.items()}
+    weights = {kind: w for kind, (_, _, w) in asked.items()}
     out: dict = {m: {k: [] for k in CUE_KINDS} for m in CUE_METHODS}
     out["ceiling"], out["exact"] = {}, {}
 

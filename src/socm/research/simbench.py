@@ -22,8 +22,8 @@ from .allocators import ALLOCATORS
 from .missions import generate_instance, generate_mission
 from .simulate import Mission, simulate
 
-__all__ = ["FULL", "QUICK", "SimBenchPlan", "run_simulate_bench", "simulate_markdown",
-           "write_simulate_bench"]
+__all__ = ["FULL", "QUICK", "SimBenchPlan", "mission_row", "run_simulate_bench",
+           "simulate_markdown", "write_simulate_bench"]
 
 
 @dataclass(frozen=True)
@@ -92,13 +92,13 @@ def run_simulate_bench(plan: SimBenchPlan, *, seed: int = 0, time_limit: float =
     for name in ALLOCATORS:
         if name == "milp":
             continue
-        dynamic.append(_mission_row(mission, name, seed, time_limit, ends=True))
+        dynamic.append(mission_row(mission, name, seed, time_limit, ends=True))
         tick()
     n_tasks, n_robots, n_skills, rate = plan.scale
     mission = generate_mission(n_tasks, n_robots, n_skills, rate=rate, seed=seed)
     scale = []
     for name in plan.scale_allocators:
-        scale.append(_mission_row(mission, name, seed, time_limit))
+        scale.append(mission_row(mission, name, seed, time_limit))
         tick()
     return {"plan": plan.describe(), "seed": seed, "static": static,
             "dynamic": {"tasks": plan.dynamic[0], "robots": plan.dynamic[1],
@@ -109,8 +109,10 @@ def run_simulate_bench(plan: SimBenchPlan, *, seed: int = 0, time_limit: float =
                       "skills": plan.scale[2], "rate": plan.scale[3], "runs": scale}}
 
 
-def _mission_row(mission: Mission, name: str, seed: int, time_limit: float,
-                 ends: bool = False) -> dict:
+def mission_row(mission: Mission, name: str, seed: int, time_limit: float,
+                ends: bool = False) -> dict:
+    """One run of ``mission`` with allocator ``name`` as a row of the bench: its result,
+    losses, reassignment times and wall time (with ``ends``: when each task ended)."""
     started = time.perf_counter()
     result = simulate(mission, name, seed=seed, time_limit=time_limit)
     wall = time.perf_counter() - started

@@ -26,7 +26,7 @@ import numpy as np
 
 from ..core.errors import InputError
 from .allocators import ALLOCATORS, require_static
-from .engine import Battery, Engine, Mission, SimRobot, SimTask
+from .engine import Battery, Engine, Mission, SimRobot, SimTask, _classes
 
 __all__ = ["Battery", "Mission", "Result", "SimRobot", "SimTask", "mission_model", "simulate"]
 
@@ -157,10 +157,10 @@ def mission_model(mission: Mission, seed: int = 0):
     from ..core.model import SOCM
     from ..core.scenario import Scenario
 
-    kinds = list(dict.fromkeys(tuple(sorted(t.requires.items())) for t in mission.tasks))
+    _, kinds = _classes([t.requires for t in mission.tasks])
     scenario = Scenario.model_validate({
         "name": "mission",
         "features": [{"name": f, "group": "descriptor"} for f in mission.features],
-        "tasks": [{"id": f"kind_{i}", "requires": dict(k)} for i, k in enumerate(kinds)],
+        "tasks": [{"id": f"kind_{i}", "requires": k} for i, k in enumerate(kinds)],
         "robots": [{"name": r.name, "capabilities": r.capabilities} for r in mission.robots]})
     return SOCM(random_state=seed).fit(scenario)

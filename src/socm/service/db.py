@@ -39,12 +39,6 @@ requests = sa.Table(
     sa.Column("key", sa.String(64), primary_key=True),  # request_key(request_id)
     sa.Column("task", sa.String(40), nullable=False),
 )
-
-
-def request_key(request_id: str) -> str:
-    """A request id as the ``requests`` table keys it: its SHA-256, in hex. Any id a
-    client may send is stored, in a fixed width (PostgreSQL's text takes no NUL)."""
-    return hashlib.sha256(request_id.encode("utf-8", "surrogatepass")).hexdigest()
 heartbeats = sa.Table(
     "heartbeats", metadata,
     sa.Column("robot", sa.String(200), primary_key=True),
@@ -67,6 +61,12 @@ models = sa.Table(
     sa.Column("label", sa.Text, nullable=False),
     sa.Column("data", sa.LargeBinary, nullable=False),
 )
+
+
+def request_key(request_id: str) -> str:
+    """A request id as the ``requests`` table keys it: its SHA-256, in hex. Any id a
+    client may send is stored, in a fixed width (PostgreSQL's text takes no NUL)."""
+    return hashlib.sha256(request_id.encode("utf-8", "surrogatepass")).hexdigest()
 
 
 def connect(url: str) -> tuple[sa.Engine, sa.Engine]:
