@@ -31,9 +31,9 @@ from socm import SOCM
 from socm.core.allocation import coverage, oracle_sets
 from socm.core.encoding import capability_matrix, requirement_matrix
 from socm.core.scenario import builtin
+from socm.io.generate import generate_scenario
 from socm.research.bench import FULL
 from socm.research.cues import CUE_KINDS, bayes_ceiling, bench_cues, likelihood, nearest_task
-from socm.research.generate import generate_scenario
 
 
 def map_rule(model: SOCM, S: np.ndarray, C: np.ndarray, tau: float | None) -> np.ndarray:

@@ -3,8 +3,8 @@
 Run:  python benchmarks/bench_milp.py [--instances 25] [--time-limit 60]
 
 For each size (tasks/robots/skills) it draws seeded instances of the Sadcher
-benchmark's kind (``socm.research.missions.generate_instance``), solves each
-with ``socm.research.milp.solve_milp`` and replays the routes to check the
+benchmark's kind (``socm.io.generate.generate_instance``), solves each
+with ``socm.planners.milp.solve_milp`` and replays the routes to check the
 makespan. Prints, per size: how many were proven optimal, feasible only, or
 unsolved, the solve time (median, 90th percentile, max) and the mean makespan.
 """
@@ -15,8 +15,9 @@ import argparse
 
 import numpy as np
 
-from socm.research.milp import solve_milp
-from socm.research.missions import generate_instance, replay_routes
+from socm.io.generate import generate_instance
+from socm.planners.milp import solve_milp
+from socm.sim.missions import replay_routes
 
 SIZES = ((6, 2, 2), (8, 3, 3), (10, 3, 3), (12, 4, 4), (15, 4, 4))
 

@@ -39,7 +39,7 @@ import httptools
 import numpy as np
 
 from socm import SOCM
-from socm.research.generate import generate_scenario
+from socm.io.generate import generate_scenario
 
 # The throw-away server and PostgreSQL cluster are the tests' own helpers.
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))

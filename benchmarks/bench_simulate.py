@@ -16,8 +16,8 @@ import argparse
 
 import numpy as np
 
-from socm.research.missions import generate_mission
-from socm.research.simbench import mission_row
+from socm.sim.bench import mission_row
+from socm.sim.missions import generate_mission
 
 
 def main() -> None:

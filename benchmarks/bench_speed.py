@@ -29,8 +29,8 @@ import numpy as np
 from socm import SOCM, Ensemble, load_scenario
 from socm.core.contextual import contextual_labels
 from socm.core.encoding import task_input_rows, task_inputs
+from socm.io.generate import generate_scenario
 from socm.research.bench import minisom_online
-from socm.research.generate import generate_scenario
 from socm.research.timing import fit_in_child, median_seconds
 
 PAPER_TRAIN_S = 21.204

@@ -16,7 +16,8 @@ import socm
 
 ROOT = Path(__file__).resolve().parents[1]
 #: Lowest first: a package may import only packages below it (docs/architecture.md).
-LAYERS = ["socm.core", "socm.io", "socm.fleet", "socm.research", "socm.cli"]
+LAYERS = [["socm.core"], ["socm.io"], ["socm.planners"], ["socm.fleet"], ["socm.plots"],
+          ["socm.sim", "socm.research"], ["socm.cli", "socm.service", "socm.client"]]
 HEAVY = ("scipy", "matplotlib", "typer", "rich", "pandas", "joblib", "distributed", "numba",
          "fastapi", "sqlalchemy")
 
@@ -36,7 +37,7 @@ def test_import_linter_contract_is_kept(capsys):
 
 def _layer(module: str) -> int | None:
     for i, layer in enumerate(LAYERS):
-        if module == layer or module.startswith(layer + "."):
+        if any(module == p or module.startswith(p + ".") for p in layer):
             return i
     return None
 

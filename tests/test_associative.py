@@ -24,7 +24,7 @@ from socm.core import _kernels
 from socm.core.allocation import DECIMALS, RECALL_FLOOR, demand_of, rank_associative
 from socm.core.contextual import neighbourhood_recall
 from socm.core.encoding import requirement_matrix
-from socm.research.generate import generate_scenario, random_requirements
+from socm.io.generate import generate_scenario, random_requirements
 
 FEATURES = ["Infrared", "Ultrasonic", "Camera", "CO2 detector", "Pan-tilt", "Arm", "Deploy O2",
             "Mobile", "Fast", "Battery >3h", "Land", "Aquatic", "Small"]

@@ -1,4 +1,4 @@
-"""Tests of socm.research.cbba: hand-worked cases, the paper's sequential-greedy
+"""Tests of socm.planners.cbba: hand-worked cases, the paper's sequential-greedy
 equivalence, and properties of random instances."""
 
 from __future__ import annotations
@@ -8,7 +8,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from socm.research.cbba import CBBAResult, cbba
+from socm.planners.cbba import CBBAResult, cbba
 
 D = 0.95  # the default discount
 

@@ -12,8 +12,8 @@ from numpy.testing import assert_allclose, assert_array_equal
 
 import socm
 from socm.core.cue import CueModel
+from socm.io.generate import generate_scenario
 from socm.research.cues import all_cues, bayes_ceiling, draw_cues, nearest_task, stated_oracle
-from socm.research.generate import generate_scenario
 
 NOVEL = ["Fast", "Battery >3h", "Aquatic"]
 
@@ -140,7 +140,7 @@ def test_cues_from_an_ensemble_a_tasks_file_and_the_command_line(model, cwd, cap
 
 
 def test_show_frames_the_units_a_cue_recalls(model):
-    from socm.research import plotting
+    from socm import plots as plotting
 
     fig = plotting.domains_figure(model, recall={model.scenario_.task_ids.index("Float"): 0.6})
     frames = next(c for c in fig.axes[0].collections if c.get_gid() == "cue-recall")

@@ -23,7 +23,7 @@ from playwright.sync_api import sync_playwright
 from service_helpers import PAPER_ROBOTS, Server
 
 import socm
-from socm.research.generate import generate_scenario
+from socm.io.generate import generate_scenario
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 CHROMIUM_FLAGS = ["--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",

@@ -21,8 +21,8 @@ import socm
 from socm import SOCM, InputError, Scenario, ScenarioError, load_scenario
 from socm.core.dispatch import Dispatch, dispatch
 from socm.core.encoding import attribute_code, capability_matrix
+from socm.io.generate import generate_scenario
 from socm.io.tasks import load_tasks, validate_tasks
-from socm.research.generate import generate_scenario
 
 NOBODY = "no robot has any of its requirements"
 WAITING_KEYS = ["task", "robot", "reason"]

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import pytest
 
 from socm import SOCM
@@ -162,10 +164,7 @@ def test_replaying_the_events_rebuilds_the_fleet(paper):
     log += fleet.complete("task-1", now=7.0, by="Robot #2")
     log += fleet.sweep(now=30.0)
     copy = replayed(paper, log, timeout=10.0)
-    assert {k: t.to_dict() for k, t in copy.tasks.items()} == \
-        {k: t.to_dict() for k, t in fleet.tasks.items()}
-    assert {k: r.to_dict(30.0, 10.0) for k, r in copy.robots.items()} == \
-        {k: r.to_dict(30.0, 10.0) for k, r in fleet.robots.items()}
+    assert copy.tasks == fleet.tasks and copy.robots == fleet.robots
 
 
 def test_switching_the_model_keeps_tasks_in_flight(paper):
@@ -242,16 +241,16 @@ def test_ended_tasks_past_the_bound_leave_memory_and_read_back_from_their_events
         log += fleet.start(task.id, now=1.5 + i)
         log += fleet.fail(task.id, now=1.7 + i, reason="blocked") if i == 1 else \
             fleet.complete(task.id, now=1.7 + i)
-        ended.append(task.to_dict())
+        ended.append(replace(task))  # as it ended
     still_open, events = fleet.submit("Door", now=9.0)
     log += events
     assert list(fleet.tasks) == ["task-3", "task-4", "task-5"]  # two ended, and the open
     for before in ended:  # each reads back as it was, held or not
-        assert fleet.task(before["booking"]["id"]).to_dict() == before
+        assert fleet.task(before.id) == before
     assert fleet.task("task-2").status == "failed" and fleet.task("task-2").reason != ""
     assert fleet.by_request == {"r2": "task-3", "r3": "task-4"}  # what is held, no more
     again, events = fleet.submit("Door", now=10.0, request_id="r0")  # retried, long ended
-    assert events == [] and again.to_dict() == ended[0]
+    assert events == [] and again == ended[0]
     with pytest.raises(FleetError, match="cannot cancel"):
         fleet.cancel("task-1", now=11.0)
     for unknown_id in ("task-6", "task-0", "task-01", "Door"):
@@ -269,12 +268,12 @@ def test_ended_tasks_past_the_bound_leave_memory_and_read_back_from_their_events
         holds_all.apply(event)
     assert list(holds_all.by_request) == ["r0", "r1", "r2", "r3"]
     assert holds_all.submit("Door", now=12.0, request_id="r1")[0].id == "task-2"
-    assert [copy.task(t).to_dict() for t in ("task-1", "task-5")] == \
-        [fleet.task(t).to_dict() for t in ("task-1", "task-5")]
+    assert [copy.task(t) for t in ("task-1", "task-5")] == \
+        [fleet.task(t) for t in ("task-1", "task-5")]
 
 
 def test_another_allocator_decides_through_the_same_state_machine(paper):
-    fleet = Fleet(paper, auto_dispatch=False)
+    fleet = Fleet(paper, planner=None)
     log = []
     for name in PAPER_ROBOTS:
         log += fleet.register_robot(name, PAPER_ROBOTS[name], now=0.0)
@@ -311,8 +310,7 @@ def test_another_allocator_decides_through_the_same_state_machine(paper):
     log += fleet.report("Robot #2", now=7.0, status="offline")
     assert pair.status == "queued" and pair.assigned_to == []  # back, not re-sent
     copy = replayed(paper, log)
-    assert {t: s.to_dict() for t, s in copy.tasks.items()} == \
-        {t: s.to_dict() for t, s in fleet.tasks.items()}
+    assert copy.tasks == fleet.tasks
 
 
 def test_tasks_asking_the_same_share_one_allocation_until_the_fleet_changes(paper,

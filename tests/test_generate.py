@@ -17,7 +17,7 @@ from cli_helpers import error_line, listing, run
 from socm import InputError, load_scenario
 from socm.cli import main
 from socm.core.encoding import capability_matrix, requirement_matrix
-from socm.research.generate import generate_matrices, generate_scenario, random_requirements
+from socm.io.generate import generate_matrices, generate_scenario, random_requirements
 
 
 def pairwise_disagreement(C: np.ndarray) -> float:

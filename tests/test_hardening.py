@@ -22,7 +22,7 @@ from hypothesis import strategies as st
 import socm
 from socm.core.errors import describe_value
 from socm.io import data as data_module
-from socm.research.generate import generate_scenario
+from socm.io.generate import generate_scenario
 
 PACKAGE = Path(socm.__file__).parent
 
@@ -552,7 +552,7 @@ def test_a_weight_is_an_amount_and_every_part_agrees():
 
 # -- 13: figures that do not contradict themselves ---------------------------------------
 def test_show_names_the_domain_and_the_choice_when_they_differ(cwd, capsys, monkeypatch):
-    from socm.research import plotting
+    from socm import plots as plotting
 
     model = socm.SOCM(random_state=0).fit("paper")
     model.save(cwd / "m.npz")
@@ -578,7 +578,7 @@ def test_show_names_the_domain_and_the_choice_when_they_differ(cwd, capsys, monk
 
 
 def test_the_query_mark_does_not_hide_the_unit_label_and_na_is_written():
-    from socm.research import plotting
+    from socm import plots as plotting
 
     model = socm.SOCM(random_state=0).fit("paper")
     fig = plotting.domains_figure(model, query_bmu=(3, 0))
@@ -597,7 +597,7 @@ def test_the_query_mark_does_not_hide_the_unit_label_and_na_is_written():
 
 
 def test_names_without_glyphs_give_one_warning(tmp_path):
-    from socm.research import plotting
+    from socm import plots as plotting
 
     scn = socm.Scenario.model_validate({
         "name": "e", "features": [{"name": "A", "group": "sensor"}],

@@ -9,9 +9,10 @@ import numpy as np
 import pytest
 
 from socm.core.errors import InputError
+from socm.io.generate import generate_instance
 from socm.io.mrta import MRTAInstance, read_instance, write_instance
-from socm.research.milp import solve_milp
-from socm.research.missions import generate_instance, replay_routes
+from socm.planners.milp import solve_milp
+from socm.sim.missions import replay_routes
 
 
 def on_a_line(R, Q, T_e, xs, precedence=None) -> dict:

@@ -16,7 +16,7 @@ from socm.core.encoding import task_inputs
 from socm.core.nearest import best_units, distances, nearest_row_per_unit
 from socm.core.som import SelfOrganizingMap
 from socm.core.sparse import SparseRows
-from socm.research.generate import generate_scenario
+from socm.io.generate import generate_scenario
 
 
 def _sparse_data(seed: int, n: int, dim: int, density: float = 0.2) -> np.ndarray:
@@ -108,7 +108,7 @@ def test_fitting_a_large_scenario_stays_within_memory(tasks, features, robots, l
     (the pytest process, hundreds of MB late in the suite)."""
     code = textwrap.dedent(f"""
         import re, socm
-        from socm.research.generate import generate_scenario
+        from socm.io.generate import generate_scenario
         scn = generate_scenario({tasks}, {features}, {robots}, seed=0)
         model = socm.SOCM(random_state=0).fit(scn)
         assert model.lattice_shape == (30, 30) and len(model.labels_) == 900

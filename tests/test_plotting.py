@@ -11,8 +11,8 @@ from matplotlib.figure import Figure
 from matplotlib.text import Text
 
 import socm
-from socm.research import plotting
-from socm.research.generate import generate_scenario
+from socm import plots as plotting
+from socm.io.generate import generate_scenario
 
 
 @pytest.fixture(scope="module")

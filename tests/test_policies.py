@@ -362,7 +362,7 @@ def test_cli_table_shows_method_policy_team_and_requirements(capsys, model_file,
 
 
 def test_show_takes_the_method(tmp_path, capsys, model_file, monkeypatch):
-    from socm.research import plotting
+    from socm import plots as plotting
 
     titles = []
     draw = plotting.domains_figure

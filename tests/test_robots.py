@@ -10,7 +10,7 @@ from cli_helpers import error_line, run
 from numpy.testing import assert_array_equal
 
 import socm
-from socm.research.generate import generate_scenario
+from socm.io.generate import generate_scenario
 
 NOVEL = ["Fast", "Battery >3h", "Aquatic"]
 FLEET = [{"name": "Scout", "capabilities": ["Camera", "Fast", "Aquatic"]},

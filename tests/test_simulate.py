@@ -11,11 +11,11 @@ import pytest
 from test_missions import SPLIT, on_a_line
 
 from socm.core.errors import InputError
+from socm.io.generate import generate_instance
 from socm.io.mrta import MRTAInstance
-from socm.research.allocators import ALLOCATORS
-from socm.research.milp import solve_milp
-from socm.research.missions import generate_instance
-from socm.research.simulate import Mission, simulate
+from socm.planners import PLANNERS as ALLOCATORS
+from socm.planners.milp import solve_milp
+from socm.sim.simulate import Mission, simulate
 
 
 def check_schedule(instance: MRTAInstance, result) -> None:
@@ -110,8 +110,8 @@ def test_socm_simulate_prints_one_json_object_and_refuses_bad_input(capsys, tmp_
         6, 2, 2, seed=2)).makespan)
     code, out, _ = run(capsys, "simulate", path, "--json")
     assert code == 0 and _strict(out)["allocator"] == "socm"
-    code, out, err = run(capsys, "simulate", path, "--allocator", "auction")
-    assert code == 2 and out == "" and "--allocator" in error_line(err)
+    code, out, err = run(capsys, "simulate", path, "--planner", "auction")
+    assert code == 2 and out == "" and "--planner" in error_line(err)
     code, out, _ = run(capsys, "simulate", path, "--fail", "robot_1@60", "--json")
     answer = _strict(out)
     assert code == 0 and answer["completed"] + answer["failed"] == 6
@@ -171,7 +171,7 @@ def test_random_failures_lose_no_task_some_robot_can_still_do():
 
 
 def test_a_poisson_mission_with_failures_completes_every_task_it_can():
-    from socm.research.missions import generate_mission
+    from socm.sim.missions import generate_mission
 
     mission = generate_mission(200, 20, 4, rate=0.2, seed=1)
     again = generate_mission(200, 20, 4, rate=0.2, seed=1)
@@ -210,7 +210,7 @@ def test_failures_and_big_teams_at_the_edges():
 
 
 def test_minimal_teams_of_robot_types_have_no_spare_member():
-    from socm.research.allocators import minimal_teams
+    from socm.planners._teams import minimal_teams
 
     need = {"a": 1.0, "b": 1.0}
     assert minimal_teams(need, [{"a": 1.0}, {"b": 1.0}, {"a": 1.0, "b": 1.0}, {"c": 1.0}]) \
@@ -223,14 +223,20 @@ def test_minimal_teams_of_robot_types_have_no_spare_member():
         (0, 1), (0, 2), (1, 3)]
 
 
+def _eta(engine, name: str, place: int) -> float:
+    """When a robot could be at ``place``: once at its own place, then the travel."""
+    i = engine.index[name]
+    return max(engine.now, engine.ready[i]) + engine.mission.travel_time(engine.place[i], place)
+
+
 def _reference_key(engine, by_coverage: bool):
     """The best (task, team) key by brute force over every team of free robots."""
     from itertools import combinations
 
-    free = engine.free_robots()
+    free = [n for n in engine.names if engine.free[engine.index[n]]]
     best = None
     for task in engine.fleet.queue():
-        spec = engine.by_fleet[task.id]
+        spec = engine.spec[task.id]
         need = set(spec.requires)
         has = {n: {f for f in need if engine.fleet.robots[n].capabilities.get(f, 0) >= 1}
                for n in free}
@@ -246,7 +252,7 @@ def _reference_key(engine, by_coverage: bool):
                 return sorted(-len(has[n]) / len(need) for n in t)
             top = min(profile(t) for t in teams)
             teams = [t for t in teams if profile(t) == top]
-        when = min(max(engine.eta(n, spec.place) for n in t) for t in teams)
+        when = min(max(_eta(engine, n, spec.place) for n in t) for t in teams)
         key = (when, size, task.number) if by_coverage else (size, when, task.number)
         best = key if best is None or key < best else best
     return best
@@ -254,19 +260,21 @@ def _reference_key(engine, by_coverage: bool):
 
 @pytest.mark.parametrize("allocator", ["socm-free", "greedy"])
 def test_online_decisions_are_the_best_a_search_over_every_team_finds(allocator, monkeypatch):
-    from socm.research import simulate as sim
-    from socm.research.allocators import _online
-    from socm.research.missions import generate_mission
+    from socm.planners.online import SocmPlanner
+    from socm.sim.engine import Engine
+    from socm.sim.missions import generate_mission
 
-    # socm's rule over free robots only (it also holds tasks for busy robots: below)
-    monkeypatch.setitem(ALLOCATORS, "socm-free", lambda *_: _online(by_coverage=True))
+    class SocmFree(SocmPlanner):  # socm's rule over free robots only (holds: below)
+        ahead = False
+
+    monkeypatch.setitem(ALLOCATORS, "socm-free", SocmFree)
 
     seen = []
-    real = sim.Engine.assign
+    real = Engine.assign
 
     def checked(engine, fleet_task, robots):
-        spec = engine.by_fleet[fleet_task]
-        when = max(engine.eta(n, spec.place) for n in robots)
+        spec = engine.spec[fleet_task]
+        when = max(_eta(engine, n, spec.place) for n in robots)
         number = engine.fleet.task(fleet_task).number
         key = (when, len(robots), number) if allocator == "socm-free" else \
             (len(robots), when, number)
@@ -275,7 +283,7 @@ def test_online_decisions_are_the_best_a_search_over_every_team_finds(allocator,
         seen.append(key)
         return real(engine, fleet_task, robots)
 
-    monkeypatch.setattr(sim.Engine, "assign", checked)
+    monkeypatch.setattr(Engine, "assign", checked)
     for seed in range(3):
         mission = generate_mission(40, 7, 3, rate=0.05, seed=seed)
         run = simulate(mission.failing([(300.0, "robot_2")]), allocator)
@@ -284,7 +292,7 @@ def test_online_decisions_are_the_best_a_search_over_every_team_finds(allocator,
 
 
 def test_socm_holds_a_task_for_a_busy_robot_that_will_be_there_sooner():
-    from socm.research.simulate import SimRobot, SimTask
+    from socm.sim.simulate import SimRobot, SimTask
 
     # robot 0 at 0 does task 1 there (0 to 50); task 2 is 5 away: robot 0, free at 50,
     # is there at 55, robot 1 (free, 95 away) at 95
@@ -308,7 +316,7 @@ def test_socm_holds_a_task_for_a_busy_robot_that_will_be_there_sooner():
 
 @pytest.mark.parametrize("allocator", ["socm", "ssi", "cbba"])
 def test_tasks_of_no_duration_are_visits(allocator):
-    from socm.research.simulate import SimRobot, SimTask
+    from socm.sim.simulate import SimRobot, SimTask
 
     robots = (SimRobot("robot_0", {"a": 1.0}, 0), SimRobot("robot_1", {"a": 1.0}, 3))
     tasks = (SimTask("task_1", 1, 0.0, {"a": 1.0}), SimTask("task_2", 2, 0.0, {"a": 1.0}))
@@ -321,7 +329,7 @@ def test_tasks_of_no_duration_are_visits(allocator):
 
 
 def test_a_battery_sends_robots_to_charge_by_the_rule():
-    from socm.research.simulate import Battery
+    from socm.sim.simulate import Battery
 
     split = Mission.from_instance(MRTAInstance.from_dict(SPLIT))
     # robot 1 ends task 2 at 70 with 1 - 0.2 - 0.5 = 0.3 of a charge: enough
@@ -349,7 +357,7 @@ def test_a_battery_sends_robots_to_charge_by_the_rule():
 
 
 def test_a_robot_sent_ahead_charges_first_when_the_rule_says_so():
-    from socm.research.simulate import Battery, SimRobot, SimTask
+    from socm.sim.simulate import Battery, SimRobot, SimTask
 
     # a robot at the charger, tasks 40 east and 40 west: after the first (0.55 left) the
     # second needs 0.8 + 0.4 + 0.05; by the charger (at 130, 8.5 s to charge) it starts at
@@ -364,8 +372,8 @@ def test_a_robot_sent_ahead_charges_first_when_the_rule_says_so():
 
 
 def test_a_long_mission_on_batteries_completes_and_charges():
-    from socm.research.missions import generate_mission
-    from socm.research.simulate import Battery
+    from socm.sim.missions import generate_mission
+    from socm.sim.simulate import Battery
 
     mission = generate_mission(150, 12, 3, rate=0.1, seed=4).charging(Battery(600, 400, 120))
     for allocator in ("socm", "greedy", "ssi"):
@@ -447,7 +455,7 @@ def test_socm_simulate_takes_arrivals_failures_and_batteries(capsys, tmp_path):
     code, out, _ = run(capsys, "simulate", path, "--arrivals", arrivals, "--json")
     assert code == 0 and _strict(out)["wait_mean"] >= 0
     for args, where in ((["--arrivals", arrivals, "--rate", "1"], "--arrivals"),
-                        (["--allocator", "milp", "--rate", "1"], "--allocator"),
+                        (["--planner", "milp", "--rate", "1"], "--planner"),
                         (["--quick"], "--quick"),
                         (["--battery", "1,2"], "--battery"),
                         (["--battery", "1,0,3"], "--battery"),

@@ -29,8 +29,8 @@ MOVED = {
     "socm.outputs": "socm.io.outputs",
     "socm.baselines": "socm.research.baselines",
     "socm.evaluation": "socm.research.bench",
-    "socm.generate": "socm.research.generate",
-    "socm.plotting": "socm.research.plotting",
+    "socm.generate": "socm.io.generate",
+    "socm.plotting": "socm.plots",
     "socm.reproduce": "socm.research.reproduce",
     "socm.timing": "socm.research.timing",
 }

@@ -1,5 +1,5 @@
 """The ``socm`` command line: a thin layer over the library, one module per group of
-commands (``scenarios``, ``models``, ``research``, ``service``).
+commands (``scenarios``, ``models``, ``research``, ``sim``, ``service``).
 
 Exit codes: 0 success, 2 bad input or usage (one line on stderr), 1 an
 unexpected failure (a bug: one line, and the traceback with ``SOCM_DEBUG=1``).
@@ -17,7 +17,7 @@ import warnings
 import typer
 
 from ..core.errors import InputError
-from . import models, research, scenarios, service  # noqa: F401  (they register commands)
+from . import models, research, scenarios, service, sim  # noqa: F401  (they register commands)
 from ._common import app, err, out
 
 __all__ = ["app", "main"]

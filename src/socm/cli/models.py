@@ -229,7 +229,7 @@ def show_cmd(
     robots: RobotsOpt = None,
 ) -> None:
     """Draw the contextual map with the robot domains, and a query's BMU."""
-    from ..research import plotting
+    from .. import plots as plotting
 
     if output.suffix.lower() != ".png":
         raise typer.BadParameter(f"the figure is written as PNG; use a .png name, got "

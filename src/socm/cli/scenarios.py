@@ -70,8 +70,8 @@ def generate_cmd(
                                                   "generated-tT-fF-rR-sS).")] = None,
 ) -> None:
     """Generate a random scenario of any size and write it as YAML or JSON."""
+    from ..io.generate import generate_scenario
     from ..research.baselines import coverage
-    from ..research.generate import generate_scenario
 
     suffix = output.suffix.lower()
     if suffix not in SUFFIXES:

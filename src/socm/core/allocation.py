@@ -30,6 +30,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from .query import Query
+from .teams import MAX_TEAM
 
 __all__ = [
     "METHODS",
@@ -282,7 +283,7 @@ class Allocator(Protocol):
     scenario_: object
 
     def allocate(self, query=None, *, method: str = "associative", policy: str = "allocate",
-                 max_team: int = 3, **keywords) -> Allocation: ...
+                 max_team: int = MAX_TEAM, **keywords) -> Allocation: ...
 
     def allocate_many(self, requires=None, *, task=None, symbol=None, cue=None,
                       method: str = "associative") -> BatchAllocation: ...

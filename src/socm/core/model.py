@@ -67,7 +67,7 @@ from .query import ANSWERED_KINDS, Query
 from .scenario import Robot, Scenario, as_scenario
 from .som import ALGORITHMS, RANDOM_STATE, SelfOrganizingMap, _not_fitted, lattice_shape
 from .sparse import SparseRows, dense_row, take_rows
-from .teams import smallest_team
+from .teams import MAX_TEAM, smallest_team
 
 _kernels = lazy_module("socm.core._kernels")
 
@@ -78,7 +78,7 @@ WEIGHT_SLACK = 1e-9
 #: Candidate tasks a cue's allocation lists, at most (those of probability >= 0.01).
 MAX_CANDIDATES = 10
 #: ``max_team``: the largest coalition tried (k of kWTA).
-MAX_TEAM = [Interval(Integral, 1, None)]
+MAX_TEAM_RANGE = [Interval(Integral, 1, None)]
 
 
 class SOCM(ParamsMixin, Persistent):
@@ -422,7 +422,7 @@ class SOCM(ParamsMixin, Persistent):
 
     def allocate(self, query=None, *, task=None, symbol=None, requires=None, cue=None,
                  method: str = "associative", policy: str = "allocate",
-                 max_team: int = 3) -> Allocation:
+                 max_team: int = MAX_TEAM) -> Allocation:
         """Allocate one query (section III, extended).
 
         Parameters
@@ -442,7 +442,7 @@ class SOCM(ParamsMixin, Persistent):
         """
         check_choice("method", method, METHODS)
         check_choice("policy", policy, POLICIES)
-        check_param("max_team", max_team, MAX_TEAM)
+        check_param("max_team", max_team, MAX_TEAM_RANGE)
         q, x, given = self.query_vector(query, task=task, symbol=symbol, requires=requires,
                                         cue=cue)
         scn = self.scenario_

@@ -15,8 +15,10 @@ from math import comb
 
 import numpy as np
 
-__all__ = ["Team", "smallest_team"]
+__all__ = ["MAX_TEAM", "Team", "smallest_team"]
 
+#: The largest coalition tried by default (k of kWTA), in the model and the fleet.
+MAX_TEAM = 3
 #: Teams of one size tried exhaustively before falling back to greedy set cover.
 MAX_COMBINATIONS = 100_000
 
@@ -34,7 +36,7 @@ class Team:
         return not self.uncovered
 
 
-def smallest_team(required: np.ndarray, capable: np.ndarray, ranking, max_size: int = 3
+def smallest_team(required: np.ndarray, capable: np.ndarray, ranking, max_size: int = MAX_TEAM
                   ) -> Team:
     """The smallest team, in rank order, whose members together have every requirement.
 

@@ -34,8 +34,8 @@ import numpy as np
 
 from ..core.encoding import capability_matrix, requirement_matrix
 from ..core.model import SOCM
+from ..io.generate import generate_scenario, random_requirements
 from . import baselines
-from .generate import generate_scenario, random_requirements
 from .timing import fit_in_child, median_seconds
 
 __all__ = ["BENCH_METHODS", "FULL", "QUERY_KINDS", "QUICK", "BenchPlan", "batch_gap",
@@ -589,8 +589,8 @@ def write_bench(result: dict, out_dir) -> list:
     """Write bench.md, bench.json and the two plots into ``out_dir``; all or nothing."""
     import json
 
+    from .. import plots as plotting
     from ..io.outputs import staged_directory
-    from . import plotting
 
     with staged_directory(out_dir) as staging:
         (staging / "bench.md").write_text(bench_markdown(result), encoding="utf-8")

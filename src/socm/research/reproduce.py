@@ -153,7 +153,7 @@ def _stability(scenario, seed_range: range, progress) -> dict:
 
 # -- writing -------------------------------------------------------------------------
 def _figures(result: Reproduction, out: Path) -> None:
-    from . import plotting
+    from .. import plots as plotting
 
     m = result.model
     ids = m.scenario_.task_ids

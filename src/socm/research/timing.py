@@ -36,7 +36,7 @@ def fit_in_child(tasks: int, features: int, robots: int, seed: int = 0,
     code = textwrap.dedent(f"""
         import json, resource, time
         import socm
-        from socm.research.generate import generate_scenario
+        from socm.io.generate import generate_scenario
         socm.SOCM(random_state=0, iterations=5).fit("paper")
         scn = generate_scenario({tasks}, {features}, {robots}, seed={seed})
         start = time.perf_counter()

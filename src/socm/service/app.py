@@ -30,7 +30,7 @@ from starlette.routing import Match
 
 from .. import __version__
 from ..core.errors import InputError
-from .routers import caller, events, model, robots, tasks
+from .routers import caller, events, model, planner, robots, tasks
 from .schemas import ErrorOut
 from .store import FleetStore
 
@@ -85,7 +85,7 @@ def create_app(store: FleetStore, sweep_every: float | None = None) -> FastAPI:
                               "with a Self-Organizing Contextual Map.")
     app.state.store = store
     app.state.stopping = asyncio.Event()
-    for router in (robots.router, tasks.router, events.router, model.router,
+    for router in (robots.router, tasks.router, events.router, model.router, planner.router,
                    caller.router):
         app.include_router(router, responses={
             code: {"model": ErrorOut} for code in (401, 403, 404, 409, 413, 422, 503)})

@@ -12,11 +12,14 @@ from typing import Annotated, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
+from ..core.allocation import POLICIES
 from ..core.query import Query
-from ..fleet import ROBOT_STATUSES, TASK_STATUSES
+from ..fleet import ROBOT_STATUSES, TASK_STATUSES, Event, RobotState, TaskState
+from ..fleet.state import MAX_DURATION
 
-__all__ = ["ErrorOut", "EventOut", "FailIn", "ModelOut", "RobotIn", "RobotOut",
-           "RobotStateIn", "TaskIn", "TaskOut"]
+__all__ = ["ErrorOut", "EventOut", "FailIn", "ModelOut", "PlannerIn", "PlannerOut", "RobotIn",
+           "RobotOut", "RobotStateIn", "TaskIn", "TaskOut", "event_out", "robot_out",
+           "task_out"]
 
 MAX_FEATURES = 1000
 Name = Annotated[str, Field(min_length=1, max_length=200)]
@@ -61,7 +64,7 @@ class QueryIn(_In):
     symbol: Name | None = None
     requires: FeatureSet | None = None
     cue: FeatureSet | None = None
-    policy: Literal["allocate", "refuse", "coalition"] = "allocate"
+    policy: Literal[POLICIES] = "allocate"  # type: ignore[valid-type]
 
     def query(self) -> Query:
         return Query.of(task=self.task, symbol=self.symbol, requires=self.requires,
@@ -75,6 +78,9 @@ class TaskIn(QueryIn):
     priority: Annotated[int, Field(ge=-1_000_000, le=1_000_000)] = 0
     labels: Annotated[list[Annotated[str, Field(max_length=200)]], Field(max_length=32)] = []
     unix_millis_earliest_start_time: Millis | None = None
+    location: Location | None = None
+    duration: Annotated[float, Field(ge=0, le=MAX_DURATION, allow_inf_nan=False,
+                                     description="its expected duration, seconds")] | None = None
 
 
 class FailIn(_In):
@@ -103,6 +109,14 @@ class RobotOut(BaseModel):
     stale: bool
 
 
+def robot_out(robot: RobotState, now: float, timeout: float) -> dict:
+    """A robot as the service answers it (:class:`RobotOut`)."""
+    return {"name": robot.name, "status": robot.status, "battery": robot.battery,
+            "location": robot.location, "capabilities": dict(robot.capabilities),
+            "task_id": robot.task, "unix_millis_time": _millis(robot.last_report),
+            "stale": robot.stale(now, timeout)}
+
+
 class Booking(BaseModel):
     id: str
     request_id: str | None
@@ -113,13 +127,15 @@ class Booking(BaseModel):
     requester: str | None
 
 
-class Ranked(BaseModel):
+class RankedRobot(BaseModel):
     robot: str
     distance: float
     coverage: float
 
 
 class TaskOut(BaseModel):
+    """A task (field names as Open-RMF's task state where they overlap)."""
+
     booking: Booking
     query: dict
     policy: str
@@ -127,10 +143,37 @@ class TaskOut(BaseModel):
     assigned_to: list[str]
     coverage: float | None
     missing: list[str]
-    ranking: list[Ranked]
+    ranking: list[RankedRobot]
+    location: LocationOut | None
+    duration: float | None
+    eta: dict[str, int]  # when each robot is expected at the task
     unix_millis_start_time: int | None
     unix_millis_finish_time: int | None
     reason: str
+
+
+def task_out(task: TaskState) -> dict:
+    """A task as the service answers it (:class:`TaskOut`)."""
+    return {
+        "booking": {"id": task.id, "request_id": task.request_id,
+                    "unix_millis_request_time": _millis(task.created),
+                    "unix_millis_earliest_start_time": _millis(task.earliest_start),
+                    "priority": task.priority, "labels": list(task.labels),
+                    "requester": task.requester},
+        "query": task.query.to_dict(),
+        "policy": task.policy,
+        "status": task.status,
+        "assigned_to": list(task.assigned_to),
+        "coverage": task.coverage,
+        "missing": list(task.missing),
+        "ranking": [dict(r) for r in task.ranking],
+        "location": task.location,
+        "duration": task.duration,
+        "eta": {n: _millis(t) for n, t in task.eta.items()},
+        "unix_millis_start_time": _millis(task.started),
+        "unix_millis_finish_time": _millis(task.finished),
+        "reason": task.reason,
+    }
 
 
 class EventOut(BaseModel):
@@ -141,6 +184,28 @@ class EventOut(BaseModel):
     task: str | None
     reason: str
     data: dict
+
+
+def event_out(event: Event) -> dict:
+    """An event as the service streams it (:class:`EventOut`)."""
+    return {"type": str(event.type), "robot": event.robot, "task": event.task,
+            "reason": event.reason, "data": event.data, "seq": event.seq,
+            "unix_millis_time": _millis(event.time)}
+
+
+def _millis(t: float | None) -> int | None:
+    return None if t is None else int(round(t * 1000))
+
+
+class PlannerIn(_In):
+    planner: Name
+
+
+class PlannerOut(BaseModel):
+    """The planner that decides, and those that could (one that runs a live fleet)."""
+
+    planner: str
+    planners: list[str]
 
 
 class Unit(BaseModel):
@@ -164,12 +229,6 @@ class ModelOut(BaseModel):
     units: list[Unit]
     task_bmus: dict[str, list[int]]
     quantization_error: float | None
-
-
-class RankedRobot(BaseModel):
-    robot: str
-    distance: float
-    coverage: float
 
 
 class AllocationOut(BaseModel):

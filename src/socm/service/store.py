@@ -32,11 +32,12 @@ from sqlalchemy.dialects.postgresql import insert as postgresql_insert
 from sqlalchemy.dialects.sqlite import insert as sqlite_insert
 
 from ..core.errors import InputError
-from ..fleet import Event, Fleet, TaskState
+from ..fleet import Event, EventType, Fleet, TaskState
 from ..io.modelfile import read_model_bytes
 from . import db
 from .auth import Principal, hash_token, match, new_token
 from .migrations import upgrade
+from .schemas import event_out, robot_out
 
 __all__ = ["FleetStore", "Unavailable"]
 
@@ -180,11 +181,11 @@ class FleetStore:
                 now = self.clock()
                 robot = fleet.robots[name]
                 robot.last_report = self._beats[name] = max(robot.last_report, now)
-                return robot.to_dict(now, fleet.heartbeat_timeout)
+                return robot_out(robot, now, fleet.heartbeat_timeout)
 
             def command(fleet: Fleet, now: float):
                 events = fleet.report(name, now, **state)
-                return fleet.robot(name).to_dict(now, fleet.heartbeat_timeout), events
+                return robot_out(fleet.robot(name), now, fleet.heartbeat_timeout), events
 
             return self.write(command, beat=name)
 
@@ -235,7 +236,7 @@ class FleetStore:
             query = query.where(db.events.c.task == task)
         query = query.order_by(db.events.c.seq).limit(limit)
         with self._guard(mutex=False), self.read_engine.connect() as conn:
-            return [_event(row).to_dict() for row in conn.execute(query)]
+            return [event_out(_event(row)) for row in conn.execute(query)]
 
     # -- models and tokens -----------------------------------------------------------------
     def switch_model(self, data: bytes, label: str, model=None) -> dict:
@@ -444,4 +445,5 @@ class _Transaction:
 
 
 def _event(row) -> Event:
-    return Event(row.type, row.time, row.robot, row.task, row.reason, dict(row.data), row.seq)
+    return Event(EventType(row.type), row.time, row.robot, row.task, row.reason, dict(row.data),
+                 row.seq)

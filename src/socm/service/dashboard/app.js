@@ -64,12 +64,17 @@ async function signIn(token) {
   setInterval(() => markAllRobots(), 1000);   // "last report" counts up
 }
 
+function showPlanner(name) {
+  $("planner").textContent = `planner: ${name}`;
+}
+
 function canOperate() {
   return state.me && (state.me.role === "operator" || state.me.role === "admin");
 }
 
 async function load() {
   await loadModel();
+  showPlanner((await api("GET", "/planner")).data.planner);
   const robots = await api("GET", "/robots");
   state.robots = new Map(robots.data.map((r) => [r.name, r]));
   state.robotSeq = robots.seq;
@@ -186,6 +191,11 @@ function apply(event) {
       break;
     case "model_changed":
       state.dirty.model = true;
+      break;
+    case "planner_changed":
+      showPlanner(d.planner);
+      break;
+    case "robot_sent":  // on its way to wait for a team: the task itself is unchanged
       break;
     default: {
       const ending = ENDINGS.includes(event.type);

@@ -5,19 +5,19 @@ from __future__ import annotations
 from fastapi import APIRouter, Response, status
 
 from ..deps import Caller, Store, respond
-from ..schemas import RobotIn, RobotOut, RobotStateIn
+from ..schemas import RobotIn, RobotOut, RobotStateIn, robot_out
 
 router = APIRouter(prefix="/robots", tags=["robots"])
 
 
 def _robot(fleet, name: str, now: float) -> dict:
-    return fleet.robot(name).to_dict(now, fleet.heartbeat_timeout)
+    return robot_out(fleet.robot(name), now, fleet.heartbeat_timeout)
 
 
 @router.get("", response_model=list[RobotOut])
 async def list_robots(store: Store, who: Caller):
     robots, seq = await store.run(store.read, lambda fleet, now: ([
-        r.to_dict(now, fleet.heartbeat_timeout) for r in fleet.robots.values()], fleet.seq))
+        robot_out(r, now, fleet.heartbeat_timeout) for r in fleet.robots.values()], fleet.seq))
     return respond(robots, seq=seq)
 
 

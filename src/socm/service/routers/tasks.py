@@ -7,7 +7,7 @@ from typing import Annotated
 from fastapi import APIRouter, Query, status
 
 from ..deps import Caller, Store, respond
-from ..schemas import FailIn, TaskIn, TaskOut, TaskStatus
+from ..schemas import FailIn, TaskIn, TaskOut, TaskStatus, task_out
 
 router = APIRouter(prefix="/tasks", tags=["tasks"])
 MAX_LIST = 1000
@@ -27,8 +27,10 @@ async def submit_task(body: TaskIn, store: Store, who: Caller):
         task, events = fleet.submit(
             query, now, priority=body.priority, policy=body.policy, labels=body.labels,
             requester=who.name, request_id=body.request_id,
-            earliest_start=None if start is None else start / 1000, loc=("body",))
-        return (task.to_dict(), bool(events)), events
+            earliest_start=None if start is None else start / 1000,
+            location=body.location.model_dump() if body.location else None,
+            duration=body.duration, loc=("body",))
+        return (task_out(task), bool(events)), events
 
     task, created = await store.run(store.write, command)
     return respond(task, status.HTTP_201_CREATED if created else status.HTTP_200_OK)
@@ -48,7 +50,7 @@ async def list_tasks(store: Store, who: Caller,
         out = []
         for task in fleet.tasks.values():  # in submission order
             if task.number > first and (not status or task.status in status):
-                out.append(task.to_dict())
+                out.append(task_out(task))
                 if len(out) == limit:
                     break
         return out, fleet.seq
@@ -59,7 +61,7 @@ async def list_tasks(store: Store, who: Caller,
 
 @router.get("/{task_id}", response_model=TaskOut)
 async def get_task(task_id: str, store: Store, who: Caller):
-    return respond(await store.run(store.read, lambda fleet, now: fleet.task(task_id).to_dict()))
+    return respond(await store.run(store.read, lambda fleet, now: task_out(fleet.task(task_id))))
 
 
 async def _progress(store: Store, who, task_id: str, verb: str, step):
@@ -69,7 +71,7 @@ async def _progress(store: Store, who, task_id: str, verb: str, step):
         if not (who.role == "robot" and who.robot in task.assigned_to):
             who.require("operator", f"marking task '{task_id}' {verb}")
         events = step(fleet, now)
-        return task.to_dict(), events  # the task after the step (and any requeue)
+        return task_out(task), events  # the task after the step (and any requeue)
 
     return respond(await store.run(store.write, command))
 
@@ -99,6 +101,6 @@ async def cancel_task(task_id: str, store: Store, who: Caller):
 
     def command(fleet, now):
         events = fleet.cancel(task_id, now, by=who.name)
-        return fleet.task(task_id).to_dict(), events
+        return task_out(fleet.task(task_id)), events
 
     return respond(await store.run(store.write, command))

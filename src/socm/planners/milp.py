@@ -1,4 +1,5 @@
-"""The exact optimum of a static instance (makespan), with SciPy's ``milp`` (HiGHS).
+"""The exact optimum of a static instance (makespan), with SciPy's ``milp`` (HiGHS), and
+the ``milp`` planner that follows it (:class:`MilpPlanner`).
 
 The model is the problem class of Aswale et al. 2023, written here:
 
@@ -27,13 +28,16 @@ import os
 import sys
 import time
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 
 from ..core.errors import InputError
 from ..io.mrta import MRTAInstance
+from .auction import AuctionPlanner
+from .base import PlanContext
 
-__all__ = ["MILPResult", "solve_milp"]
+__all__ = ["MILPResult", "MilpPlanner", "solve_milp"]
 
 
 @dataclass(frozen=True)
@@ -175,3 +179,28 @@ def _quiet_stdout():
     finally:
         os.dup2(saved, 1)
         os.close(saved)
+
+
+class MilpPlanner(AuctionPlanner):
+    """The static optimum (:func:`solve_milp`) of the instance it is given, followed stop
+    by stop (:mod:`socm.planners._plans`); after a failure the tasks it leaves without
+    a plan are auctioned as ``ssi`` does (the optimum was for the fleet as it was).
+    It plans static instances only, so it cannot run a live fleet."""
+
+    name: ClassVar[str] = "milp"
+    live: ClassVar[bool] = False
+
+    def __init__(self, context: PlanContext | None = None):
+        super().__init__(context)
+        instance = self.context.instance
+        if instance is None:
+            raise InputError("the milp planner solves static instances (an MRTA file, every "
+                             "task there at time 0): use it with socm simulate, not on a "
+                             "live fleet", ("planner",), code="invalid_choice")
+        best = solve_milp(instance, time_limit=self.context.time_limit)
+        self.status = best.status
+        routes = best.routes or [[]] * instance.n_robots
+        self.plans = {name: [f"task_{t}" for t in route]
+                      for name, route in zip(instance.robots, routes, strict=True)}
+        self.durations = {f"task_{t}": float(instance.T_e[t])
+                          for t in range(1, instance.n_tasks + 1)}

@@ -1,4 +1,5 @@
-"""Random heterogeneous scenarios, for evaluation at any size.
+"""Random heterogeneous scenarios, for evaluation at any size, and random MRTA instances
+of the Sadcher benchmark's kind (:func:`generate_instance`).
 
 Requirements and capabilities are Bernoulli(``density``) per feature. Robots
 share a common base pattern: each of a robot's features is copied from the
@@ -19,8 +20,10 @@ import numpy as np
 
 from ..core.errors import InputError
 from ..core.scenario import Scenario
+from .mrta import MRTAInstance
 
-__all__ = ["generate_matrices", "generate_scenario", "random_requirements"]
+__all__ = ["generate_instance", "generate_matrices", "generate_scenario",
+           "random_requirements"]
 
 _GROUPS = ("sensor", "actuator", "descriptor")
 
@@ -121,3 +124,37 @@ def generate_scenario(tasks: int, features: int, robots: int, density: float = 0
                    for i in range(robots)],
     }
     return Scenario.model_validate(data)
+
+
+def generate_instance(n_tasks: int, n_robots: int, n_skills: int, seed: int = 0,
+                      precedence: int = 0) -> MRTAInstance:
+    """A random instance as the benchmark draws them: binary skills with every robot
+    holding and every task requiring at least one, and every skill held by some
+    robot; execution times uniform integers in [50, 100); the depots and tasks at
+    integer points of a 100 x 100 grid; travel times the rounded Euclidean
+    distances. ``precedence`` pairs ``a -> b`` with ``a < b`` (so never a cycle)."""
+    for name, value, low in (("n_tasks", n_tasks, 1), ("n_robots", n_robots, 1),
+                             ("n_skills", n_skills, 1), ("precedence", precedence, 0)):
+        if not isinstance(value, int) or value < low:
+            raise InputError(f"{name} must be an integer >= {low}, got {value!r}", (name,),
+                             code="out_of_range")
+    rng = np.random.default_rng(seed)
+    Q = rng.integers(0, 2, (n_robots, n_skills)).astype(bool)
+    for k in np.flatnonzero(~Q.any(axis=1)):
+        Q[k, rng.integers(n_skills)] = True
+    for s in np.flatnonzero(~Q.any(axis=0)):
+        Q[rng.integers(n_robots), s] = True
+    tasks = rng.integers(0, 2, (n_tasks, n_skills)).astype(bool)
+    for t in np.flatnonzero(~tasks.any(axis=1)):
+        tasks[t, rng.integers(n_skills)] = True
+    R = np.vstack([np.zeros(n_skills, bool), tasks, np.zeros(n_skills, bool)])
+    T_e = np.concatenate([[0.0], rng.integers(50, 100, n_tasks).astype(float), [0.0]])
+    locations = rng.integers(0, 100, (n_tasks + 2, 2)).astype(float)
+    T_t = np.round(np.linalg.norm(locations[:, None] - locations[None], axis=2))
+    pairs: set[tuple[int, int]] = set()
+    while len(pairs) < min(precedence, n_tasks * (n_tasks - 1) // 2):
+        a, b = sorted(rng.choice(np.arange(1, n_tasks + 1), 2, replace=False).tolist())
+        pairs.add((a, b))
+    return MRTAInstance(Q, R, T_e, T_t, locations, tuple(sorted(pairs)),
+                        tuple(f"robot_{k}" for k in range(n_robots)),
+                        tuple(f"skill_{s}" for s in range(n_skills)))

@@ -18,8 +18,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .allocators import ALLOCATORS
-from .missions import generate_instance, generate_mission
+from ..io.generate import generate_instance
+from ..planners import PLANNERS
+from .missions import generate_mission
 from .simulate import Mission, simulate
 
 __all__ = ["FULL", "QUICK", "SimBenchPlan", "mission_row", "run_simulate_bench",
@@ -44,8 +45,8 @@ class SimBenchPlan:
 
     @property
     def runs(self) -> int:
-        online = [a for a in ALLOCATORS if a != "milp"]
-        return (len(self.sizes) * self.instances * len(ALLOCATORS) + len(online)
+        online = [a for a in PLANNERS if a != "milp"]
+        return (len(self.sizes) * self.instances * len(PLANNERS) + len(online)
                 + len(self.scale_allocators))
 
 
@@ -68,10 +69,10 @@ def run_simulate_bench(plan: SimBenchPlan, *, seed: int = 0, time_limit: float =
 
     static = []
     for size in plan.sizes:
-        runs: dict[str, list] = {name: [] for name in ALLOCATORS}
+        runs: dict[str, list] = {name: [] for name in PLANNERS}
         for i in range(plan.instances):
             mission = Mission.from_instance(generate_instance(*size, seed=seed + i))
-            for name in ALLOCATORS:
+            for name in PLANNERS:
                 runs[name].append(simulate(mission, name, seed=seed, time_limit=time_limit))
                 tick()
         best = np.array([r.makespan for r in runs["milp"]])
@@ -89,7 +90,7 @@ def run_simulate_bench(plan: SimBenchPlan, *, seed: int = 0, time_limit: float =
     mission = generate_mission(n_tasks, n_robots, n_skills, rate=rate, seed=seed).failing(
         [(at, f"robot_{k}") for at, k in plan.failures])
     dynamic = []
-    for name in ALLOCATORS:
+    for name in PLANNERS:
         if name == "milp":
             continue
         dynamic.append(mission_row(mission, name, seed, time_limit, ends=True))
@@ -177,8 +178,8 @@ def write_simulate_bench(result: dict, out_dir) -> list[Path]:
     ``out_dir``; all or nothing. Returns the files written."""
     import json
 
+    from .. import plots as plotting
     from ..io.outputs import staged_directory
-    from . import plotting
 
     names = ("simulate.md", "simulate.json", "simulate_static.png", "simulate_dynamic.png")
     with staged_directory(out_dir) as staging:

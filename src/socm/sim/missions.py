@@ -1,5 +1,5 @@
-"""Static MRTA instances: a generator of the Sadcher benchmark's kind, and the replay of
-a schedule (robots' routes) to the times it implies."""
+"""Missions of the benchmark's kind over time, and the replay of a static schedule
+(robots' routes) to the times it implies."""
 
 from __future__ import annotations
 
@@ -8,43 +8,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..core.errors import InputError
+from ..io.generate import generate_instance
 from ..io.mrta import MRTAInstance
+from .mission import Mission, SimTask
 
-__all__ = ["Replay", "generate_instance", "generate_mission", "replay_routes"]
-
-
-def generate_instance(n_tasks: int, n_robots: int, n_skills: int, seed: int = 0,
-                      precedence: int = 0) -> MRTAInstance:
-    """A random instance as the benchmark draws them: binary skills with every robot
-    holding and every task requiring at least one, and every skill held by some
-    robot; execution times uniform integers in [50, 100); the depots and tasks at
-    integer points of a 100 x 100 grid; travel times the rounded Euclidean
-    distances. ``precedence`` pairs ``a -> b`` with ``a < b`` (so never a cycle)."""
-    for name, value, low in (("n_tasks", n_tasks, 1), ("n_robots", n_robots, 1),
-                             ("n_skills", n_skills, 1), ("precedence", precedence, 0)):
-        if not isinstance(value, int) or value < low:
-            raise InputError(f"{name} must be an integer >= {low}, got {value!r}", (name,),
-                             code="out_of_range")
-    rng = np.random.default_rng(seed)
-    Q = rng.integers(0, 2, (n_robots, n_skills)).astype(bool)
-    for k in np.flatnonzero(~Q.any(axis=1)):
-        Q[k, rng.integers(n_skills)] = True
-    for s in np.flatnonzero(~Q.any(axis=0)):
-        Q[rng.integers(n_robots), s] = True
-    tasks = rng.integers(0, 2, (n_tasks, n_skills)).astype(bool)
-    for t in np.flatnonzero(~tasks.any(axis=1)):
-        tasks[t, rng.integers(n_skills)] = True
-    R = np.vstack([np.zeros(n_skills, bool), tasks, np.zeros(n_skills, bool)])
-    T_e = np.concatenate([[0.0], rng.integers(50, 100, n_tasks).astype(float), [0.0]])
-    locations = rng.integers(0, 100, (n_tasks + 2, 2)).astype(float)
-    T_t = np.round(np.linalg.norm(locations[:, None] - locations[None], axis=2))
-    pairs: set[tuple[int, int]] = set()
-    while len(pairs) < min(precedence, n_tasks * (n_tasks - 1) // 2):
-        a, b = sorted(rng.choice(np.arange(1, n_tasks + 1), 2, replace=False).tolist())
-        pairs.add((a, b))
-    return MRTAInstance(Q, R, T_e, T_t, locations, tuple(sorted(pairs)),
-                        tuple(f"robot_{k}" for k in range(n_robots)),
-                        tuple(f"skill_{s}" for s in range(n_skills)))
+__all__ = ["Replay", "generate_mission", "replay_routes"]
 
 
 @dataclass(frozen=True)
@@ -119,14 +87,12 @@ def replay_routes(instance: MRTAInstance, routes: list[list[int]]) -> Replay:
 
 
 def generate_mission(n_tasks: int, n_robots: int, n_skills: int, *, rate: float | None = None,
-                     kinds: int = 20, seed: int = 0, speed: float = 1.0):
+                     kinds: int = 20, seed: int = 0, speed: float = 1.0) -> Mission:
     """A mission over time, of the benchmark's kind: robots with binary skills at a
     depot (the middle of a 100 x 100 grid); tasks of ``kinds`` kinds (requirement
     sets, every skill held by some robot), durations uniform in [50, 100), at
     uniform places on the grid, arriving as a Poisson stream of ``rate`` a second
     (all at once when ``None``); travel is distance over ``speed``."""
-    from .engine import Mission, SimTask
-
     base = Mission.from_instance(generate_instance(kinds, n_robots, n_skills, seed=seed))
     rng = np.random.default_rng([seed, 1])
     kind = rng.integers(0, kinds, n_tasks)

@@ -1,5 +1,6 @@
 """The consensus-based bundle algorithm (CBBA) of Choi, Brunet & How, "Consensus-Based
-Decentralized Auctions for Robust Task Allocation", IEEE T-RO 25(4), 2009.
+Decentralized Auctions for Robust Task Allocation", IEEE T-RO 25(4), 2009, and the
+``cbba`` planner built on it (:class:`CbbaPlanner`).
 
 The agents are simulated centrally (rows of arrays), but each uses only its own tables and
 what its neighbours send it. A round is:
@@ -26,10 +27,15 @@ from __future__ import annotations
 import operator
 from dataclasses import dataclass
 from functools import cached_property
+from typing import ClassVar
 
 import numpy as np
 
-__all__ = ["CBBAResult", "cbba"]
+from ._plans import PlansAhead
+from ._teams import capable
+from .base import FleetView, TaskView
+
+__all__ = ["CBBAResult", "CbbaPlanner", "cbba"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -326,3 +332,64 @@ def cbba(capable, item_place, item_duration, item_group, agent_place, agent_time
     arrivals = [prob.timeline(i, path)[0].tolist() for i, path in enumerate(paths)]
     return CBBAResult(paths=[list(map(int, p)) for p in paths], arrivals=arrivals,
                       winners=winners, bids=bids, rounds=rounds, converged=converged)
+
+
+class CbbaPlanner(PlansAhead):
+    """The consensus-based bundle algorithm (:func:`cbba`) over plans carried out stop by
+    stop (:mod:`socm.planners._plans`).
+
+    Coalitions: a task is cut into roles, one per requirement, and a robot may win
+    the roles its capabilities fill (the capability mask), several of one task
+    too; the task's team is its roles' winners, less any member the others make
+    spare. CBBA does not make a team start together: each winner plans its own
+    arrival, the task starts when the last is there, and the tasks won in one
+    auction join every member's plan in one order (their planned start), so robots
+    never wait on each other in a circle. A task some role of which no robot won
+    waits for the next auction; after a failure the failed robot's tasks are
+    auctioned again.
+    """
+
+    name: ClassVar[str] = "cbba"
+
+    def extend(self, view: FleetView, waiting: list[TaskView]) -> None:
+        """One CBBA auction of the ``waiting`` tasks' roles, among the robots going."""
+        agents = list(self.plans)
+        free = {view.names[i] for i in range(len(view.names)) if view.free[i]}
+        ends = [self.tail(view, n, free) for n in agents]
+        roles = [(k, f) for k, task in enumerate(waiting) for f in task.needs]
+        caps = [view.capabilities(n) for n in agents]
+        able = np.array([[c.get(f, 0.0) >= waiting[k].needs[f] for k, f in roles]
+                         for c in caps], bool)
+        places = np.unique([*(p for p, _ in ends), *(task.place for task in waiting)])
+        local = {int(p): i for i, p in enumerate(places)}
+        won = cbba(able.reshape(len(agents), len(roles)),
+                   [local[waiting[k].place] for k, _ in roles],
+                   [waiting[k].duration for k, _ in roles], [k for k, _ in roles],
+                   [local[p] for p, _ in ends], [t for _, t in ends],
+                   view.travel_times(places, places))
+        arrive = {(i, item): at for i, (path, times) in enumerate(zip(won.paths, won.arrivals,
+                                                                     strict=True))
+                  for item, at in zip(path, times, strict=True)}
+        items_of: dict[int, list[int]] = {}
+        for j, (k, _) in enumerate(roles):
+            items_of.setdefault(k, []).append(j)
+        planned = []
+        for k, task in enumerate(waiting):
+            items = items_of[k]
+            if any(won.winners[j] < 0 for j in items):
+                continue  # a role nobody can fill now: the next auction
+            team = {int(won.winners[j]): arrive[int(won.winners[j]), j] for j in items}
+            team = _without_spares(task, team, caps)
+            planned.append((max(team.values()), task.id, k, [agents[i] for i in team]))
+        for start, _, k, team in sorted(planned):
+            self.add(waiting[k], team, start)  # members end where and when it does
+
+
+def _without_spares(task: TaskView, team: dict[int, float],
+                    caps: list) -> dict[int, float]:
+    """Drop members the others make spare, the latest to arrive first."""
+    for i in sorted(team, key=lambda i: (-team[i], i)):
+        rest = [caps[o] for o in team if o != i]
+        if rest and capable(task.needs, rest)[1].any(axis=0).all():
+            del team[i]
+    return team

@@ -1,18 +1,18 @@
 """Missions over time: a discrete-event simulator that drives the fleet core.
 
 Robots start at their places and travel at a speed (or by a travel-time
-matrix). Tasks arrive, wait for their predecessors, and are decided by an
-allocator; their robots travel to them; a task starts when its last member
-has arrived and ends ``duration`` later, when its members are free again at
-its place. Every change of a robot or a task goes through one
-:class:`~socm.fleet.Fleet` (``auto_dispatch=False``): the simulator adds time,
-travel and batteries, the allocators (:mod:`socm.research.allocators`) add
-decisions, and the state machine is the service's own.
+matrix). Tasks arrive, wait for their predecessors, and are decided by a
+planner (:mod:`socm.planners`, the same the live fleet runs); their robots
+travel to them; a task starts when its last member has arrived and ends
+``duration`` later, when its members are free again at its place. Every
+change of a robot or a task goes through one :class:`~socm.fleet.Fleet`: the
+simulator adds time, travel and batteries, the planner the decisions, and the
+state machine is the service's own.
 
-An allocator is asked whenever something has changed (a task arrived or was
-released, a robot freed, failed or charged) and returns how many tasks it
-sent; it may also send an idle robot ahead to a place, as a planner that
-knows its next stop does.
+The planner is asked whenever something has changed (a task arrived or was
+released, a robot freed, failed or charged), once everything of that instant
+has happened; it may also send an idle robot ahead to a place, as a planner
+that knows its next stop does.
 """
 
 from __future__ import annotations
@@ -24,11 +24,16 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..core.allocation import Allocator
 from ..core.errors import InputError
-from .allocators import ALLOCATORS, require_static
-from .engine import Battery, Engine, Mission, SimRobot, SimTask, _classes
+from ..fleet.dispatch import classes
+from ..planners import PLANNERS, PlanContext, make_planner
+from .engine import Engine
+from .mission import Battery, Mission, SimRobot, SimTask
+from .view import EngineView, carry_out
 
-__all__ = ["Battery", "Mission", "Result", "SimRobot", "SimTask", "mission_model", "simulate"]
+__all__ = ["Battery", "Mission", "Result", "SimRobot", "SimTask", "mission_model",
+           "require_static", "simulate"]
 
 
 @dataclass
@@ -65,21 +70,29 @@ class Result:
         return out
 
 
-def simulate(mission: Mission, allocator: str = "socm", *, model=None, seed: int = 0,
-             time_limit: float = 60.0,
+def require_static(mission: Mission, loc: tuple = ("planner",)) -> None:
+    """The mission of a planner of static instances (``milp``): an MRTA instance, every
+    task there at 0."""
+    if mission.instance is None or any(t.arrival > 0 for t in mission.tasks):
+        raise InputError("the milp planner solves static instances (an MRTA file, every "
+                         "task there at time 0)", loc, code="invalid_choice")
+
+
+def simulate(mission: Mission, planner: str = "socm", *, model: Allocator | None = None,
+             seed: int = 0, time_limit: float = 60.0,
              progress: Callable[[int, int], None] | None = None) -> Result:
-    """Run ``mission`` with ``allocator`` (one of
-    :data:`~socm.research.allocators.ALLOCATORS`) until every task it can is done;
-    ``progress(done, total)`` is told of each task done."""
-    if allocator not in ALLOCATORS:
-        raise InputError(f"unknown allocator {allocator!r}: one of {', '.join(ALLOCATORS)}",
-                         ("allocator",), code="invalid_choice")
-    if allocator == "milp":
+    """Run ``mission`` with ``planner`` (one of :data:`~socm.planners.PLANNERS`) until
+    every task it can is done; ``progress(done, total)`` is told of each task done."""
+    if planner not in PLANNERS:
+        raise InputError(f"unknown planner {planner!r}: one of {', '.join(PLANNERS)}",
+                         ("planner",), code="invalid_choice")
+    if not PLANNERS[planner].live:
         require_static(mission)
     model = model if model is not None else mission_model(mission, seed)
     engine = Engine(mission, model)
+    view = EngineView(engine)
     started = time.perf_counter()
-    decide = ALLOCATORS[allocator](mission, engine, time_limit)
+    decider = make_planner(planner, PlanContext(mission.instance, time_limit))
     compute = time.perf_counter() - started  # a planner's planning counts
     for task in mission.tasks:
         engine.push(task.arrival, "arrive_task", task.id)
@@ -112,11 +125,12 @@ def simulate(mission: Mission, allocator: str = "socm", *, model=None, seed: int
             continue  # decide once everything of this instant has happened
         engine.changed = False
         started = time.perf_counter()
-        decisions += decide(engine)
+        decisions += carry_out(engine, decider.plan(view))
         compute += time.perf_counter() - started
         engine.freed.clear()
-    return _result(mission, engine, allocator, compute, decisions,
-                   getattr(decide, "status", None))
+        engine.entered.clear()
+    return _result(mission, engine, planner, compute, decisions,
+                   getattr(decider, "status", None))
 
 
 def _result(mission, engine, allocator, compute, decisions, status) -> Result:
@@ -151,13 +165,13 @@ def _result(mission, engine, allocator, compute, decisions, status) -> Result:
                   engine.charges if mission.battery is not None else None)
 
 
-def mission_model(mission: Mission, seed: int = 0):
-    """The map the ``socm`` allocator ranks with: trained on the mission's kinds of
+def mission_model(mission: Mission, seed: int = 0) -> Allocator:
+    """The map the planners rank with: trained on the mission's kinds of
     task (each distinct requirement set once) and its robots."""
     from ..core.model import SOCM
     from ..core.scenario import Scenario
 
-    _, kinds = _classes([t.requires for t in mission.tasks])
+    _, kinds = classes(t.requires for t in mission.tasks)
     scenario = Scenario.model_validate({
         "name": "mission",
         "features": [{"name": f, "group": "descriptor"} for f in mission.features],

@@ -1,0 +1,273 @@
+"""The planners' caller in a live fleet: the fleet as a planner sees it
+(:class:`LiveView`), and a plan carried out as events (:func:`carry_out`).
+
+Where robots are and when they are free comes from what they report and what
+the fleet sent them to do: a robot is where it last said it was, or, once the
+fleet sent it somewhere (a task, or ahead to wait for one), at that place when
+it should be there (``eta`` in the event: now, plus the travel from where it
+was at ``speed``), until it reports again. A task's expected end is its
+start (or, not started, its last member's arrival) plus its duration
+estimate. A robot or task without a location travels 0 s: the planners then
+decide by the map and the queue alone.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping, Sequence
+from functools import cached_property
+from typing import Protocol
+
+import numpy as np
+
+from ..core.allocation import Allocation
+from ..core.query import Query
+from ..planners.base import Assign, GoAhead, Plan, Refuse, TaskView
+from .events import Event, EventType, Location
+from .state import RobotState, TaskState
+
+__all__ = ["FleetState", "LiveView", "carry_out", "classes"]
+
+
+class FleetState(Protocol):
+    """What the live view reads of a fleet (:class:`~socm.fleet.Fleet` is one)."""
+
+    robots: dict[str, RobotState]
+    tasks: dict[str, TaskState]
+    heartbeat_timeout: float
+    speed: float
+    generation: int
+    freed_log: list[str]
+    entered_log: list[str]
+
+    @property
+    def feature_names(self) -> Sequence[str]: ...
+
+    def queued_tasks(self) -> Iterable[TaskState]: ...
+
+    def allocation(self, query: Query) -> Allocation: ...
+
+    def kind(self, needs: Mapping[str, float]) -> int: ...
+
+    def dispatched(self, task: TaskState, team: list[str], now: float, reason: str,
+                   eta: dict[str, float] | None = None) -> Event: ...
+
+    def refused(self, task: TaskState, now: float, missing: list[str], reason: str
+                ) -> Event: ...
+
+    def apply(self, event: Event) -> None: ...
+
+
+def classes(weights: Iterable[Mapping[str, float]]
+            ) -> tuple[list[int], list[dict[str, float]]]:
+    """Each mapping's class (the same items, the same class, numbered as first seen)
+    and one mapping per class."""
+    seen: dict[tuple, int] = {}
+    of = [seen.setdefault(tuple(sorted(w.items())), len(seen)) for w in weights]
+    return of, [dict(c) for c in seen]
+
+
+def travel_times(coords: np.ndarray, speed: float, a: np.ndarray, b: np.ndarray
+                 ) -> np.ndarray:
+    """Seconds from each place of ``a`` to each of ``b``: their distance over ``speed``
+    (the simulator's own rule); a place without a position (NaN) is 0 s away."""
+    gap = coords[a][:, None, :] - coords[b][None, :, :]
+    return np.nan_to_num(np.hypot(gap[..., 0], gap[..., 1]) / speed, nan=0.0)
+
+
+class LiveView:
+    """A live fleet at ``now``, as a :class:`~socm.planners.base.FleetView` (what a
+    planner does not read is not computed)."""
+
+    def __init__(self, fleet: FleetState, now: float):
+        self._fleet, self.now = fleet, now
+        self._robots = list(fleet.robots.values())
+        self.names = [r.name for r in self._robots]
+        self.index = {n: i for i, n in enumerate(self.names)}
+        self.generation = fleet.generation
+        self.feature_names = fleet.feature_names
+
+    # -- robots -----------------------------------------------------------------------
+    @cached_property
+    def _types(self) -> tuple[np.ndarray, list[dict[str, float]]]:
+        of, types = classes(r.capabilities for r in self._robots)
+        return np.array(of, dtype=np.intp), types
+
+    @property
+    def type_of(self) -> np.ndarray:
+        return self._types[0]
+
+    @property
+    def types(self) -> list[dict[str, float]]:
+        return self._types[1]
+
+    @cached_property
+    def free(self) -> np.ndarray:
+        timeout = self._fleet.heartbeat_timeout
+        return np.array([r.free(self.now, timeout) for r in self._robots], bool)
+
+    @cached_property
+    def alive(self) -> np.ndarray:
+        timeout = self._fleet.heartbeat_timeout
+        return np.array([r.going(self.now, timeout) for r in self._robots], bool)
+
+    def capabilities(self, name: str) -> Mapping[str, float]:
+        return self._fleet.robots[name].capabilities
+
+    @property
+    def freed(self) -> list[int]:
+        return [self.index[n] for n in self._fleet.freed_log if n in self.index]
+
+    # -- places and times ---------------------------------------------------------------
+    @cached_property
+    def _places(self) -> dict:
+        """Every robot's and open task's place: the distinct positions, numbered from 1
+        (0: no position known)."""
+        fleet = self._fleet
+        number: dict[tuple[float, float], int] = {}
+        coords: list[tuple[float, float]] = [(np.nan, np.nan)]
+
+        def place(location: Location | None) -> int:
+            if location is None:
+                return 0
+            xy = (location["x"], location["y"])
+            if xy not in number:
+                number[xy] = len(coords)
+                coords.append(xy)
+            return number[xy]
+
+        robot_place = np.array([place(r.bound_for or r.location) for r in self._robots],
+                               dtype=np.intp)
+        task_place = {t.id: place(t.location) for t in fleet.tasks.values()
+                      if t.status in ("queued", "dispatched", "underway")}
+        return {"coords": np.array(coords, float), "robot": robot_place, "task": task_place}
+
+    @cached_property
+    def place(self) -> np.ndarray:
+        return self._places["robot"]
+
+    @cached_property
+    def ready(self) -> np.ndarray:
+        return np.array([r.arrives if r.bound_for is not None else self.now
+                         for r in self._robots])
+
+    @cached_property
+    def _next(self) -> tuple[np.ndarray, np.ndarray]:
+        """Where and when each robot is next free: its task's place and expected end."""
+        tasks, task_place = self._fleet.tasks, self._places["task"]
+        next_place, next_free = self.place.copy(), self.ready.copy()
+        for i, robot in enumerate(self._robots):
+            if robot.task is None:
+                continue
+            task = tasks[robot.task]
+            if task.started is not None:
+                end = task.started
+            else:  # its last member's arrival
+                members = [self.index[n] for n in task.assigned_to if n in self.index]
+                end = max(max(self.now, self.ready[m])
+                          + self.travel_time(self.place[m], task_place[task.id])
+                          for m in members)
+            next_free[i] = end + (task.duration or 0.0)
+            if task.location is not None:
+                next_place[i] = task_place[task.id]
+        return next_place, next_free
+
+    @property
+    def next_place(self) -> np.ndarray:
+        return self._next[0]
+
+    @property
+    def next_free(self) -> np.ndarray:
+        return self._next[1]
+
+    def travel_times(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        return travel_times(self._places["coords"], self._fleet.speed, np.asarray(a),
+                            np.asarray(b))
+
+    def travel_time(self, a: int, b: int) -> float:
+        coords = self._places["coords"]
+        t = float(np.hypot(*(coords[a] - coords[b]))) / self._fleet.speed
+        return 0.0 if t != t else t  # NaN: a place without a position
+
+    def arrival(self, robot: int, task: TaskView) -> float:
+        return (max(self.now, float(self.ready[robot]))
+                + self.travel_time(self.place[robot], task.place))
+
+    # -- tasks ------------------------------------------------------------------------
+    @cached_property
+    def _queue(self) -> dict[str, TaskView]:
+        fleet, now = self._fleet, self.now
+        task_place = self._places["task"]
+        waiting = sorted((t for t in fleet.queued_tasks()
+                          if t.earliest_start is None or t.earliest_start <= now),
+                         key=lambda t: (-t.priority, t.number))
+        views = {}
+        for t in waiting:
+            needs = fleet.allocation(t.query).needs
+            views[t.id] = TaskView(t.id, t.number, t.priority, t.policy, t.query, needs,
+                                   fleet.kind(needs), task_place[t.id], t.duration or 0.0,
+                                   t.created)
+        return views
+
+    @property
+    def queue(self) -> list[TaskView]:
+        return list(self._queue.values())
+
+    def task(self, task_id: str) -> TaskView:
+        return self._queue[task_id]
+
+    def queued(self, task_id: str) -> bool:
+        return task_id in self._queue
+
+    def place_of(self, task_id: str) -> int:
+        return self._places["task"][task_id]
+
+    @property
+    def entered(self) -> list[str]:
+        return [t for t in self._fleet.entered_log if t in self._queue]
+
+    def allocation(self, query: Query) -> Allocation:
+        return self._fleet.allocation(query)
+
+
+def carry_out(fleet: FleetState, plan: Plan, view: LiveView, now: float) -> list[Event]:
+    """Apply ``plan``'s actions in order, as events: an assignment dispatches the team
+    (each member expected at the task at its arrival), a robot sent ahead is on its
+    way, a refused task fails. An action the fleet cannot carry out is a planner's
+    bug (a ``ValueError``)."""
+    events = []
+    for action in plan.actions:
+        if isinstance(action, Assign):
+            task = fleet.tasks.get(action.task)
+            if task is None or task.status != "queued" or not view.queued(task.id):
+                raise ValueError(f"a planner assigned {action.task!r}, which is not queued")
+            if not action.robots or len(set(action.robots)) != len(action.robots):
+                raise ValueError(f"a planner assigned {action.task!r} to {action.robots!r}")
+            for name in action.robots:
+                robot = fleet.robots.get(name)
+                if robot is None or robot.task is not None or not robot.free(
+                        now, fleet.heartbeat_timeout):
+                    raise ValueError(f"a planner assigned {action.task!r} to {name!r}, "
+                                     "which is not free")
+            target = view.task(task.id)
+            eta = {n: view.arrival(view.index[n], target) for n in action.robots}
+            event = fleet.dispatched(task, list(action.robots), now, "dispatched", eta)
+        elif isinstance(action, GoAhead):
+            target = view.task(action.task)
+            robot = fleet.robots.get(action.robot)
+            if robot is None or not robot.free(now, fleet.heartbeat_timeout):
+                raise ValueError(f"a planner sent {action.robot!r} ahead, which is not free")
+            event = Event(EventType.ROBOT_SENT, now, robot=action.robot, task=action.task,
+                          reason=f"sent ahead to {action.task}, to wait for its team",
+                          data={"task": action.task,
+                                "location": fleet.tasks[action.task].location,
+                                "eta": view.arrival(view.index[action.robot], target)})
+        elif isinstance(action, Refuse):
+            if not view.queued(action.task):
+                raise ValueError(f"a planner refused {action.task!r}, which is not queued")
+            event = fleet.refused(fleet.tasks[action.task], now, list(action.missing),
+                                  action.reason)
+        else:
+            raise ValueError(f"not a planner's action: {action!r}")
+        fleet.apply(event)
+        events.append(event)
+    return events

@@ -1,0 +1,574 @@
+"""The :class:`Fleet`: robots and tasks, their commands, and the one state transition.
+
+Commands take the time ``now`` and return the events they caused, applied.
+After a command whose events can change a decision (a task arrived or came
+back to the queue, a robot was freed, failed, charged or changed, the model
+or the planner changed), the fleet asks its planner (:mod:`socm.planners`;
+``ranked`` by default) and carries out its answer as more events
+(:mod:`socm.fleet.dispatch`). A robot that goes offline, errs, goes stale,
+or loses a capability its task needs sends the task back to the queue, to be
+decided anew across the whole fleet. Every change is an
+:class:`~socm.fleet.events.Event` with a reason.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
+from contextlib import contextmanager
+from typing import Any
+
+from ..core.allocation import POLICIES, Allocation, Allocator
+from ..core.errors import InputError
+from ..core.names import clean_name, feature_weights, unknown
+from ..core.params import check_choice
+from ..core.query import Query
+from ..planners import DEFAULT, Planner, make_planner
+from . import dispatch
+from .events import DECISIVE, ENDINGS, Event, EventType
+from .retention import Retention
+from .state import (
+    LOST,
+    OPEN,
+    ROBOT_STATUSES,
+    RobotState,
+    TaskState,
+    check_battery,
+    check_duration,
+    check_location,
+)
+
+__all__ = ["MAX_ALLOCATIONS", "RANKING_KEPT", "Fleet", "FleetError"]
+
+#: Robots of a task's ranking kept with it (the best first): enough to see why it
+#: went where it did, without copying a large fleet into every event.
+RANKING_KEPT = 10
+#: Allocations kept for reuse (one per distinct query).
+MAX_ALLOCATIONS = 4096
+
+
+class FleetError(InputError):
+    """A request the fleet cannot take: an unknown robot or task (``not_found``), a
+    name taken or a task in a state that forbids it (``conflict``)."""
+
+    default_code = "conflict"
+
+
+class Fleet:
+    """A live fleet on a fitted model (a :class:`~socm.SOCM` or an ensemble).
+
+    Commands (``register_robot``, ``report``, ``submit``, ``start``,
+    ``complete``, ``fail``, ``cancel``, ``remove_robot``, ``sweep``,
+    ``switch_model``, ``use_planner``) take the time ``now`` (seconds), apply the
+    events they cause and return them; :meth:`apply` is the one state transition.
+
+    ``planner`` decides (a :class:`~socm.planners.Planner`; ``None``: the fleet
+    decides nothing, and a caller sends tasks with :meth:`assign`, as the
+    simulator does). Inside ``with fleet.deferred():`` commands decide nothing;
+    :meth:`decide` then decides once for all of them. ``speed`` (m/s) turns
+    distances between locations into travel times. ``keep_finished``,
+    ``load_task`` and ``find_request``: how much history is held in memory
+    (:mod:`socm.fleet.retention`).
+    """
+
+    def __init__(self, model: Allocator, heartbeat_timeout: float = 30.0, *,
+                 planner: Planner | None | str = DEFAULT, speed: float = 1.0,
+                 keep_finished: int | None = None,
+                 load_task: Callable[[str], TaskState] | None = None,
+                 find_request: Callable[[str], str | None] | None = None):
+        if not (isinstance(heartbeat_timeout, int | float) and heartbeat_timeout > 0):
+            raise InputError(f"heartbeat_timeout must be a number > 0, got "
+                             f"{heartbeat_timeout!r}", ("heartbeat_timeout",),
+                             code="out_of_range")
+        if isinstance(speed, bool) or not (isinstance(speed, int | float)
+                                           and 0 < speed < math.inf):
+            raise InputError(f"speed must be a number > 0, got {speed!r}", ("speed",),
+                             code="out_of_range")
+        self.model = model
+        self.heartbeat_timeout = float(heartbeat_timeout)
+        self.speed = float(speed)
+        self.planner: Planner | None = (make_planner(planner, live=True)
+                                        if isinstance(planner, str) else planner)
+        self.robots: dict[str, RobotState] = {}
+        self.tasks: dict[str, TaskState] = {}
+        self.by_request: dict[str, str] = {}
+        self.seq = 0
+        self.last_number = 0  # of the newest task; task ids are task-<number>
+        self.applied = 0  # events applied: a store sees whether a failed command changed us
+        self.retention = Retention(keep_finished, load_task, find_request)
+        #: each robot's next tasks, as the planner last planned them (for operators)
+        self.schedule: dict[str, list[str]] = {}
+        # kept by apply, so deciding costs what is queued and idle, not the history
+        self._queued: dict[str, TaskState] = {}
+        self._idle: set[str] = set()  # idle robots holding no task (stale or not)
+        self._later: list[tuple[float, int, str]] = []  # tasks not to start yet: a heap
+        self._live: Allocator | None = None  # the model over the registered robots
+        # query -> its allocation on the live model: tasks asking the same share it
+        self._allocations: dict[Query, Allocation] = {}
+        self._kinds: dict[tuple, int] = {}  # needs -> the kind of task the planner sees
+        self.generation = 0  # robots, their capabilities or the model changed
+        # what the planner is told of since it last decided
+        self._changed = False
+        self.freed_log: list[str] = []
+        self.entered_log: list[str] = []
+        self._deferred = 0
+
+    # -- reading --------------------------------------------------------------------------
+    def robot(self, name: str) -> RobotState:
+        if name not in self.robots:
+            raise FleetError(f"no robot '{name}'", ("robots", name), code="not_found")
+        return self.robots[name]
+
+    def task(self, task_id: str) -> TaskState:
+        task = self.tasks.get(task_id)
+        if task is None:
+            task = self.retention.load(task_id, self.tasks, self.last_number)
+        if task is None:
+            raise FleetError(f"no task '{task_id}'", ("tasks", task_id), code="not_found")
+        return task
+
+    def queue(self) -> list[TaskState]:
+        """Queued tasks in the order they are served: priority, then age."""
+        return sorted(self._queued.values(), key=lambda t: (-t.priority, t.number))
+
+    def queued_tasks(self) -> Iterable[TaskState]:
+        return self._queued.values()
+
+    @property
+    def feature_names(self) -> Sequence[str]:
+        return self.model.scenario_.feature_names  # type: ignore[attr-defined, no-any-return]
+
+    @property
+    def planner_name(self) -> str | None:
+        return None if self.planner is None else self.planner.name
+
+    # -- commands -------------------------------------------------------------------------
+    def register_robot(self, name: str, capabilities: object, now: float, *,
+                       status: str = "idle", battery: float | None = None,
+                       location: Mapping[str, float] | None = None) -> list[Event]:
+        name = clean_name(name, "a robot name", ("name",))
+        if name in self.robots:
+            raise FleetError(f"robot '{name}' exists already", ("name",))
+        caps = self._capabilities(capabilities)
+        check_choice("status", status, ROBOT_STATUSES)
+        data = {"capabilities": caps, "status": status, "battery": check_battery(battery),
+                "location": check_location(location)}
+        return self._run([Event(EventType.ROBOT_REGISTERED, now, robot=name,
+                                reason="registered", data=data)], now)
+
+    def remove_robot(self, name: str, now: float) -> list[Event]:
+        robot = self.robot(name)
+        events = []
+        if robot.task is not None:
+            events.append(self._requeue(self.tasks[robot.task], now, name,
+                                        f"robot '{name}' was removed"))
+        events.append(Event(EventType.ROBOT_REMOVED, now, robot=name, reason="removed"))
+        return self._run(events, now)
+
+    def report(self, name: str, now: float, *, status: str | None = None,
+               battery: float | None = None, location: Mapping[str, float] | None = None,
+               capabilities: object = None) -> list[Event]:
+        """A robot's report: a heartbeat, and whatever changed (an event only then)."""
+        change = self.report_changes(name, status=status, battery=battery, location=location,
+                                     capabilities=capabilities)
+        robot = self.robots[name]
+        if robot.stale(now, self.heartbeat_timeout) and robot.status != "offline":
+            self._changed = True  # heard from again before it was taken offline
+        robot.last_report = max(robot.last_report, now)  # a heartbeat: no event of its own
+        if not change:
+            return self._run([], now)
+        events = [Event(EventType.ROBOT_REPORTED, now, robot=name, reason="reported",
+                        data=change)]
+        if robot.task is not None:
+            task = self.tasks[robot.task]
+            lost = change.get("status") in LOST
+            losing = "capabilities" in change and self._team_loses(task, name,
+                                                                   change["capabilities"])
+            if lost or losing:
+                why = (f"robot '{name}' is {change['status']}" if lost else
+                       f"robot '{name}' lost a capability the task needs")
+                events.append(self._requeue(task, now, name, why))
+        return self._run(events, now)
+
+    def report_changes(self, name: str, *, status: str | None = None,
+                       battery: float | None = None,
+                       location: Mapping[str, float] | None = None,
+                       capabilities: object = None) -> dict[str, Any]:
+        """What a report would change (checked, nothing applied): ``{}`` for a bare
+        heartbeat."""
+        robot = self.robot(name)
+        change: dict[str, Any] = {}
+        if status is not None:
+            check_choice("status", status, ROBOT_STATUSES)
+            if status != robot.status:
+                change["status"] = status
+        if battery is not None and check_battery(battery) != robot.battery:
+            change["battery"] = check_battery(battery)
+        if location is not None and check_location(location) != robot.location:
+            change["location"] = check_location(location)
+        if capabilities is not None:
+            caps = self._capabilities(capabilities)
+            if caps != robot.capabilities:
+                change["capabilities"] = caps
+        return change
+
+    def submit(self, query: object, now: float, *, priority: int = 0, policy: str = "allocate",
+               labels: Iterable[object] = (), requester: str | None = None,
+               request_id: str | None = None, earliest_start: float | None = None,
+               location: Mapping[str, float] | None = None, duration: float | None = None,
+               task_id: str | None = None, loc: tuple = ("query",)
+               ) -> tuple[TaskState, list[Event]]:
+        """A new task; the same ``request_id`` again returns the first task and does
+        nothing (a client may retry safely). Errors about the query are at ``loc``.
+        Its id is ``task-<number>``, unless the caller names it (``task_id``: the
+        simulator names a mission's tasks as the mission does)."""
+        if request_id is not None:
+            known = self.retention.request(request_id, self.by_request)
+            if known is not None:
+                return self.task(known), []
+        q = Query.parse(query, loc)
+        scn = self.model.scenario_
+        q.check(scn.task_ids, scn.feature_names, loc)  # type: ignore[attr-defined]
+        check_choice("policy", policy, POLICIES)
+        if isinstance(priority, bool) or not isinstance(priority, int):
+            raise InputError(f"priority must be an integer, got {priority!r}", ("priority",),
+                             code="wrong_type")
+        number = self.last_number + 1
+        if task_id is None:
+            task_id = f"task-{number}"
+        elif task_id in self.tasks:
+            raise FleetError(f"task '{task_id}' exists already", ("task_id",))
+        data = {"number": number, "query": q.to_dict(), "priority": priority, "policy": policy,
+                "labels": [str(label) for label in labels], "requester": requester,
+                "request_id": request_id, "earliest_start": earliest_start}
+        if location is not None or duration is not None:  # (absent from older logs)
+            data.update(location=check_location(location), duration=check_duration(duration))
+        events = self._run([Event(EventType.TASK_SUBMITTED, now, task=task_id,
+                                  reason="submitted", data=data)], now)
+        return self.tasks[task_id], events
+
+    def assign(self, task_id: str, robots: list[str], now: float, reason: str = "assigned",
+               eta: dict[str, float] | None = None) -> list[Event]:
+        """Send ``robots`` (free ones, the first leading) to the queued task ``task_id``:
+        what a caller deciding on its own decided, through the same state machine
+        (``eta``: when each is expected there)."""
+        task = self._open(task_id, ("queued",), "be assigned")
+        if task.earliest_start is not None and task.earliest_start > now:
+            raise FleetError(f"task '{task_id}' may not start before its earliest start",
+                             ("tasks", task_id))
+        if not robots or len(set(robots)) != len(robots):
+            raise FleetError("a task is assigned one or more different robots",
+                             ("robots",), code="invalid_input")
+        for name in robots:
+            robot = self.robot(name)
+            if not robot.free(now, self.heartbeat_timeout):
+                raise FleetError(f"robot '{name}' is not free ({robot.status}"
+                                 f"{', on ' + robot.task if robot.task else ''})",
+                                 ("robots", name))
+        return self._run([self.dispatched(task, list(robots), now, reason, eta)], now)
+
+    def refuse(self, task_id: str, now: float, missing: list[str], reason: str
+               ) -> list[Event]:
+        """Fail the queued task ``task_id``: no robot of the fleet can do it (a caller
+        deciding on its own)."""
+        task = self._open(task_id, ("queued",), "be refused")
+        return self._run([self.refused(task, now, missing, reason)], now)
+
+    def start(self, task_id: str, now: float, by: str | None = None) -> list[Event]:
+        task = self._open(task_id, ("dispatched",), "start")
+        return self._run([Event(EventType.TASK_STARTED, now, task=task.id,
+                                reason=_by("started", by))], now)
+
+    def complete(self, task_id: str, now: float, by: str | None = None) -> list[Event]:
+        task = self._open(task_id, ("dispatched", "underway"), "complete")
+        return self._run([Event(EventType.TASK_COMPLETED, now, task=task.id,
+                                reason=_by("completed", by))], now)
+
+    def fail(self, task_id: str, now: float, reason: str = "", by: str | None = None
+             ) -> list[Event]:
+        task = self._open(task_id, ("dispatched", "underway"), "fail")
+        return self._run([Event(EventType.TASK_FAILED, now, task=task.id,
+                                reason=_by(reason or "failed", by))], now)
+
+    def cancel(self, task_id: str, now: float, by: str | None = None) -> list[Event]:
+        task = self._open(task_id, OPEN, "cancel")
+        return self._run([Event(EventType.TASK_CANCELED, now, task=task.id,
+                                reason=_by("canceled", by))], now)
+
+    def sweep(self, now: float) -> list[Event]:
+        """What time alone changes: robots gone silent go offline (their tasks back to the
+        queue), and tasks whose earliest start has come are decided."""
+        events = []
+        for robot in self.robots.values():
+            if robot.status != "offline" and robot.stale(now, self.heartbeat_timeout):
+                why = f"no report for {self.heartbeat_timeout:g} s"
+                if robot.task is not None:
+                    events.append(self._requeue(self.tasks[robot.task], now, robot.name,
+                                                f"robot '{robot.name}' is stale ({why})"))
+                events.append(Event(EventType.ROBOT_REPORTED, now, robot=robot.name,
+                                    reason=f"stale: {why}", data={"status": "offline"}))
+        return self._run(events, now)
+
+    def switch_model(self, model: Allocator, now: float, label: str = "",
+                     model_id: int | None = None) -> list[Event]:
+        """Allocate with ``model`` from now on; tasks in flight keep their assignments.
+        ``model_id`` is recorded in the event, for whoever stores the models."""
+        if model.scenario_.feature_names != self.feature_names:  # type: ignore[attr-defined]
+            raise FleetError("the new model's features differ from the old one's; tasks in "
+                             "flight could not be read", ("model",))
+        self.use_model(model)
+        scn = model.scenario_
+        return self._run([Event(EventType.MODEL_CHANGED, now, reason=label or "model changed",
+                                data={"model_id": model_id, "tasks": len(scn.tasks),  # type: ignore[attr-defined]
+                                      "features": len(scn.features)})], now)  # type: ignore[attr-defined]
+
+    def use_model(self, model: Allocator) -> None:
+        """Swap the model without an event (replaying a ``model_changed`` event)."""
+        self.model = model
+        self._fleet_changed()
+
+    def use_planner(self, name: str, now: float, by: str | None = None) -> list[Event]:
+        """Decide with the planner ``name`` (one that runs a live fleet) from now on:
+        tasks in flight keep their robots, and the queue is decided anew."""
+        make_planner(name, live=True)  # checked before anything is recorded
+        return self._run([Event(EventType.PLANNER_CHANGED, now,
+                                reason=_by(f"planner {name}", by), data={"planner": name})],
+                         now)
+
+    @contextmanager
+    def deferred(self) -> Iterator[None]:
+        """Commands in the block decide nothing; call :meth:`decide` after it."""
+        self._deferred += 1
+        try:
+            yield
+        finally:
+            self._deferred -= 1
+
+    def decide(self, now: float) -> list[Event]:
+        """Ask the planner, if something that can change a decision happened since it
+        last decided, and carry out its plan; the events."""
+        while self._later and self._later[0][0] <= now:  # tasks that may start now
+            _, _, task_id = heapq.heappop(self._later)
+            if task_id in self._queued:
+                self.entered_log.append(task_id)
+                self._changed = True
+        if self.planner is None or not self._changed:
+            return []
+        events: list[Event] = []
+        if self._queued:
+            view = dispatch.LiveView(self, now)
+            plan = self.planner.plan(view)
+            self.schedule = plan.schedule or {}
+            events = dispatch.carry_out(self, plan, view, now)
+        self._changed = False
+        self.freed_log.clear()
+        self.entered_log.clear()
+        return events
+
+    # -- the state transition -------------------------------------------------------------
+    def apply(self, event: Event) -> None:
+        """Apply one event: the only way the fleet's state changes."""
+        self.applied += 1
+        if event.seq is not None:
+            self.seq = max(self.seq, event.seq)
+        kind, data, t = event.type, event.data, event.time
+        if kind in DECISIVE:
+            self._changed = True
+        if kind == EventType.ROBOT_REGISTERED:
+            assert event.robot is not None
+            self.robots[event.robot] = RobotState(
+                event.robot, dict(data["capabilities"]), data["status"], data["battery"],
+                data["location"], last_report=t)
+            self._fleet_changed()
+            self._note_idle(event.robot)
+        elif kind == EventType.ROBOT_REMOVED:
+            assert event.robot is not None
+            del self.robots[event.robot]
+            self._idle.discard(event.robot)
+            self._fleet_changed()
+        elif kind == EventType.ROBOT_REPORTED:
+            assert event.robot is not None
+            robot = self.robots[event.robot]
+            for key in ("status", "battery", "location"):
+                if key in data:
+                    setattr(robot, key, data[key])
+            if "location" in data:  # where it says it is, wherever it was sent
+                robot.bound_for = None
+            if "capabilities" in data:
+                robot.capabilities = dict(data["capabilities"])
+                self._fleet_changed()
+            if "status" in data or "capabilities" in data:
+                self._changed = True
+                if data.get("status") in LOST:
+                    self.freed_log.append(robot.name)  # down: its plans are undone
+            if not event.reason.startswith("stale"):
+                robot.last_report = max(robot.last_report, t)
+            self._note_idle(event.robot)
+        elif kind == EventType.ROBOT_SENT:
+            assert event.robot is not None
+            robot = self.robots[event.robot]
+            if data["location"] is not None:
+                robot.bound_for, robot.arrives = data["location"], data["eta"]
+        elif kind == EventType.TASK_SUBMITTED:
+            task = TaskState.submitted(event)
+            self.tasks[task.id] = task
+            self._queued[task.id] = task
+            self.last_number = max(self.last_number, task.number)
+            if task.request_id is not None:
+                self.by_request[task.request_id] = task.id
+            if task.earliest_start is not None and task.earliest_start > t:
+                heapq.heappush(self._later, (task.earliest_start, task.number, task.id))
+            else:
+                self.entered_log.append(task.id)
+        elif kind in (EventType.MODEL_CHANGED, EventType.PLANNER_CHANGED):
+            if kind == EventType.PLANNER_CHANGED:
+                self.planner = make_planner(data["planner"], live=True)
+            # the model itself is swapped by switch_model, or use_model on replay
+        elif kind.startswith("task_"):
+            self._apply_task(event)
+        else:
+            raise ValueError(f"unknown event type {kind!r}")
+
+    def _apply_task(self, event: Event) -> None:
+        kind, t = event.type, event.time
+        assert event.task is not None
+        task = self.tasks[event.task]
+        if kind == EventType.TASK_REQUEUED:
+            self._release(task)  # before the task forgets its robots
+        task.apply(event)
+        if kind == EventType.TASK_DISPATCHED:
+            del self._queued[task.id]
+            for name in task.assigned_to:
+                robot = self.robots[name]
+                robot.task = task.id
+                self._idle.discard(name)
+                if task.location is not None:  # on its way there
+                    robot.bound_for, robot.arrives = task.location, task.eta.get(name, t)
+        elif kind == EventType.TASK_STARTED:
+            for name in task.assigned_to:  # they are all there
+                robot = self.robots[name]
+                if task.location is not None:
+                    robot.bound_for, robot.arrives = task.location, min(robot.arrives, t)
+        elif kind == EventType.TASK_REQUEUED:
+            self._queued[task.id] = task
+            self.entered_log.append(task.id)
+        elif kind in ENDINGS:
+            self._queued.pop(task.id, None)
+            self._release(task)
+            self.retention.retire(task.id, self.tasks, self.by_request)
+
+    # -- inside ---------------------------------------------------------------------------
+    def _run(self, events: list[Event], now: float) -> list[Event]:
+        """Apply ``events``, then decide what can change now; all the events."""
+        for event in events:
+            self.apply(event)
+        return events if self._deferred else events + self.decide(now)
+
+    def dispatched(self, task: TaskState, team: list[str], now: float, reason: str,
+                   eta: dict[str, float] | None = None) -> Event:
+        """The event that sends ``team`` to ``task`` (``eta``: when each is expected
+        there)."""
+        a = self.allocation(task.query)
+        need, robots = a.needs, self.robots
+        covered = _team_coverage(a.requirements, [robots[n].capabilities for n in team])
+        missing = [f for f in need if not any(robots[n].capabilities.get(f, 0.0) >= need[f]
+                                              for n in team)]
+        data: dict[str, Any] = {"robots": list(team), "coverage": covered, "missing": missing,
+                                "ranking": [dict(r) for r in a.ranking[:RANKING_KEPT]]}
+        if eta is not None and task.location is not None:
+            data["eta"] = {n: float(eta[n]) for n in team}
+        return Event(EventType.TASK_DISPATCHED, now, robot=team[0], task=task.id,
+                     reason=reason, data=data)
+
+    def refused(self, task: TaskState, now: float, missing: list[str], reason: str) -> Event:
+        """The event that fails a queued task no robot of the fleet can do."""
+        return Event(EventType.TASK_FAILED, now, task=task.id, data={"missing": list(missing)},
+                     reason=reason)
+
+    def _team_loses(self, task: TaskState, name: str, capabilities: dict[str, float]
+                    ) -> bool:
+        """Would the task's team, with ``name`` so changed, cover less of its needs?"""
+        need = self.allocation(task.query).requirements if self.robots \
+            else task.query.weights
+        before = [self.robots[n].capabilities for n in task.assigned_to]
+        after = [capabilities if n == name else self.robots[n].capabilities
+                 for n in task.assigned_to]
+        return _team_coverage(need, after) < _team_coverage(need, before) - 1e-12
+
+    def allocation(self, query: Query) -> Allocation:
+        """``query``'s allocation on the live model, computed once per fleet (at most
+        ``MAX_ALLOCATIONS`` kept: a service's distinct queries are not bounded)."""
+        a = self._allocations.get(query)
+        if a is None:
+            if len(self._allocations) >= MAX_ALLOCATIONS:
+                self._allocations.clear()
+            a = self._allocations[query] = self.live_model().allocate(query)
+        return a
+
+    def kind(self, needs: Mapping[str, float]) -> int:
+        """The kind of task of ``needs`` (tasks of one kind need the same), numbered as
+        first seen (afresh once robots or the model change)."""
+        return self._kinds.setdefault(tuple(sorted(needs.items())), len(self._kinds))
+
+    def _requeue(self, task: TaskState, now: float, robot: str, why: str) -> Event:
+        return Event(EventType.TASK_REQUEUED, now, robot=robot, task=task.id, reason=why)
+
+    def _release(self, task: TaskState) -> None:
+        for name in task.assigned_to:
+            robot = self.robots.get(name)
+            if robot is not None and robot.task == task.id:
+                robot.task = None
+                self._note_idle(name)
+
+    def _note_idle(self, name: str) -> None:
+        robot = self.robots[name]
+        if robot.status == "idle" and robot.task is None:
+            if name not in self._idle:
+                self.freed_log.append(name)
+                self._idle.add(name)
+        else:
+            self._idle.discard(name)
+
+    def _open(self, task_id: str, allowed: tuple, verb: str) -> TaskState:
+        task = self.task(task_id)
+        if task.status not in allowed:
+            raise FleetError(f"task '{task_id}' is {task.status}: it cannot {verb}",
+                             ("tasks", task_id))
+        return task
+
+    def _capabilities(self, capabilities: object) -> dict[str, float]:
+        caps = feature_weights(capabilities, allow_empty=True, loc=("capabilities",))
+        known = set(self.feature_names)
+        for j, f in enumerate(caps):
+            if f not in known:
+                raise unknown("feature", f, list(self.feature_names), ("capabilities", j))
+        return caps
+
+    def _fleet_changed(self) -> None:
+        self._live = None
+        self._allocations.clear()
+        self._kinds.clear()
+        self.generation += 1
+
+    def live_model(self) -> Allocator:
+        """The model over the registered robots (the model itself while there are none)."""
+        if self._live is None and self.robots:
+            self._live = self.model.with_robots(
+                [{"name": r.name, "capabilities": r.capabilities} for r in self.robots.values()])
+        return self._live or self.model
+
+
+def _team_coverage(need: Mapping[str, float], capabilities: list[dict[str, float]]) -> float:
+    """Weighted coverage of ``need`` by a team: each need from its best member."""
+    total = math.fsum(need.values())
+    if total <= 0:
+        return 0.0
+    got = math.fsum(min(w, max((c.get(f, 0.0) for c in capabilities), default=0.0))
+                    for f, w in need.items())
+    return got / total
+
+
+def _by(what: str, who: str | None) -> str:
+    return what if who is None else f"{what} by {who}"
+
