@@ -21,6 +21,7 @@ import pytest
 import yaml
 from cli_helpers import error_line, listing, run
 
+import socm
 from socm import SOCM, ScenarioWarning, load_scenario
 from socm.cli import main
 from socm.core.scenario import validate_scenario
@@ -108,6 +109,12 @@ def test_no_arguments_shows_help(capsys):
     assert out.startswith("Usage: socm [OPTIONS] COMMAND [ARGS]...")
     for command in ("scenario", "validate", "train", "allocate", "show", "reproduce"):
         assert re.search(rf"^\s+{command}\s", out, re.MULTILINE)
+
+
+def test_version(capsys):
+    code, out, err = run(capsys, "--version")
+    assert (code, err) == (0, "")
+    assert out == f"socm {socm.__version__}\n"
 
 
 # -- train, allocate, show ------------------------------------------------------------
@@ -699,8 +706,16 @@ def test_reproduce_into_a_file_fails(cwd, capsys):
 
 
 # -- the real console script ----------------------------------------------------------
+# PYTHONPATH=src means this checkout's src in the child too, whichever directory it
+# runs in (resolved on import, before any test changes directory)
+_PYTHONPATH = os.pathsep.join(os.path.abspath(p) if p else p
+                              for p in os.environ.get("PYTHONPATH", "").split(os.pathsep))
+
+
 def _socm(cwd: Path, *args: str) -> subprocess.CompletedProcess:
     env = {k: v for k, v in os.environ.items() if k != "SOCM_DEBUG"}
+    if _PYTHONPATH:
+        env["PYTHONPATH"] = _PYTHONPATH
     return subprocess.run([sys.executable, "-m", "socm", *args], cwd=cwd, env=env,
                           capture_output=True, text=True, timeout=120, check=False)
 
@@ -710,6 +725,12 @@ def test_console_script_success(cwd, model_file):
     assert proc.returncode == 0
     assert proc.stderr == ""
     assert json.loads(proc.stdout)["robot"] == "Robot #2"
+
+
+def test_console_script_version(cwd):
+    proc = _socm(cwd, "--version")
+    assert (proc.returncode, proc.stderr) == (0, "")
+    assert proc.stdout.strip() == f"socm {socm.__version__}"
 
 
 def test_console_script_bad_scenario(cwd):

@@ -13,14 +13,29 @@ import sys
 import threading
 import traceback
 import warnings
+from typing import Annotated
 
 import typer
 
+from .. import __version__
 from ..core.errors import InputError
 from . import models, research, scenarios, service  # noqa: F401  (they register commands)
 from ._common import app, err, out
 
 __all__ = ["app", "main"]
+
+
+def _print_version(value: bool) -> None:
+    if value:
+        out.print(f"socm {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _options(version: Annotated[bool, typer.Option(
+        "--version", callback=_print_version, is_eager=True,
+        help="Print the version and exit.")] = False) -> None:
+    """The options of ``socm`` itself (before any command)."""
 
 
 def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
