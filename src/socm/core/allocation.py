@@ -23,6 +23,7 @@ Three policies say what happens when the best robot cannot do everything:
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Protocol, runtime_checkable
@@ -54,7 +55,7 @@ RECALL_FLOOR = 0.01
 DECIMALS = 12  # coverage keys are compared after rounding: float noise is not a preference
 
 
-def split_coverage(requirements: dict[str, float], capabilities: dict[str, float]
+def split_coverage(requirements: Mapping[str, float], capabilities: Mapping[str, float]
                    ) -> tuple[list[str], list[str]]:
     """The required features a robot provides in full (covered) and those it has less
     of than required, or none (missing), in order."""

@@ -13,8 +13,11 @@ from __future__ import annotations
 import difflib
 from collections.abc import Iterable
 
-__all__ = ["CODES", "InputError", "ModelFileError", "OutputError", "ParameterError",
+__all__ = ["CODES", "InputError", "Loc", "ModelFileError", "OutputError", "ParameterError",
            "QueryError", "ScenarioError", "describe_value", "format_loc", "some", "suggest"]
+
+#: Where in an input a problem is: keys and indices, outermost first.
+Loc = tuple[str | int, ...]
 
 #: Every error code, with what it means (docs/errors.md lists the same table).
 CODES: dict[str, str] = {

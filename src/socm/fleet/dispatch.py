@@ -15,7 +15,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Mapping, Sequence
 from functools import cached_property
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -25,7 +25,7 @@ from ..planners.base import Assign, GoAhead, Plan, Refuse, TaskView
 from .events import Event, EventType, Location
 from .state import RobotState, TaskState
 
-__all__ = ["FleetState", "LiveView", "carry_out", "classes"]
+__all__ = ["FleetState", "LiveView", "carry_out", "classes", "travel_time", "travel_times"]
 
 
 class FleetState(Protocol):
@@ -38,6 +38,7 @@ class FleetState(Protocol):
     generation: int
     freed_log: list[str]
     entered_log: list[str]
+    left_log: list[str]
 
     @property
     def feature_names(self) -> Sequence[str]: ...
@@ -61,17 +62,24 @@ def classes(weights: Iterable[Mapping[str, float]]
             ) -> tuple[list[int], list[dict[str, float]]]:
     """Each mapping's class (the same items, the same class, numbered as first seen)
     and one mapping per class."""
-    seen: dict[tuple, int] = {}
+    seen: dict[tuple[tuple[str, float], ...], int] = {}
     of = [seen.setdefault(tuple(sorted(w.items())), len(seen)) for w in weights]
     return of, [dict(c) for c in seen]
 
 
 def travel_times(coords: np.ndarray, speed: float, a: np.ndarray, b: np.ndarray
                  ) -> np.ndarray:
-    """Seconds from each place of ``a`` to each of ``b``: their distance over ``speed``
-    (the simulator's own rule); a place without a position (NaN) is 0 s away."""
+    """Seconds from each place of ``a`` (rows of ``coords``) to each of ``b``: their
+    distance over ``speed``; a place without a position (NaN) is 0 s away."""
     gap = coords[a][:, None, :] - coords[b][None, :, :]
-    return np.nan_to_num(np.hypot(gap[..., 0], gap[..., 1]) / speed, nan=0.0)
+    out: np.ndarray = np.nan_to_num(np.hypot(gap[..., 0], gap[..., 1]) / speed, nan=0.0)
+    return out
+
+
+def travel_time(coords: np.ndarray, speed: float, a: int, b: int) -> float:
+    """:func:`travel_times` of one pair."""
+    t = float(np.hypot(*(coords[a] - coords[b]))) / speed
+    return 0.0 if t != t else t  # NaN: a place without a position
 
 
 class LiveView:
@@ -94,7 +102,8 @@ class LiveView:
 
     @property
     def type_of(self) -> np.ndarray:
-        return self._types[0]
+        of: np.ndarray = self._types[0]
+        return of
 
     @property
     def types(self) -> list[dict[str, float]]:
@@ -119,7 +128,7 @@ class LiveView:
 
     # -- places and times ---------------------------------------------------------------
     @cached_property
-    def _places(self) -> dict:
+    def _places(self) -> dict[str, Any]:
         """Every robot's and open task's place: the distinct positions, numbered from 1
         (0: no position known)."""
         fleet = self._fleet
@@ -143,7 +152,8 @@ class LiveView:
 
     @cached_property
     def place(self) -> np.ndarray:
-        return self._places["robot"]
+        place: np.ndarray = self._places["robot"]
+        return place
 
     @cached_property
     def ready(self) -> np.ndarray:
@@ -184,9 +194,7 @@ class LiveView:
                             np.asarray(b))
 
     def travel_time(self, a: int, b: int) -> float:
-        coords = self._places["coords"]
-        t = float(np.hypot(*(coords[a] - coords[b]))) / self._fleet.speed
-        return 0.0 if t != t else t  # NaN: a place without a position
+        return travel_time(self._places["coords"], self._fleet.speed, a, b)
 
     def arrival(self, robot: int, task: TaskView) -> float:
         return (max(self.now, float(self.ready[robot]))
@@ -219,11 +227,15 @@ class LiveView:
         return task_id in self._queue
 
     def place_of(self, task_id: str) -> int:
-        return self._places["task"][task_id]
+        return int(self._places["task"][task_id])
 
     @property
     def entered(self) -> list[str]:
         return [t for t in self._fleet.entered_log if t in self._queue]
+
+    @property
+    def left(self) -> list[str]:
+        return self._fleet.left_log
 
     def allocation(self, query: Query) -> Allocation:
         return self._fleet.allocation(query)

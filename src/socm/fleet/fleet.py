@@ -20,7 +20,7 @@ from contextlib import contextmanager
 from typing import Any
 
 from ..core.allocation import POLICIES, Allocation, Allocator
-from ..core.errors import InputError
+from ..core.errors import InputError, Loc
 from ..core.names import clean_name, feature_weights, unknown
 from ..core.params import check_choice
 from ..core.query import Query
@@ -106,12 +106,13 @@ class Fleet:
         self._live: Allocator | None = None  # the model over the registered robots
         # query -> its allocation on the live model: tasks asking the same share it
         self._allocations: dict[Query, Allocation] = {}
-        self._kinds: dict[tuple, int] = {}  # needs -> the kind of task the planner sees
+        self._kinds: dict[tuple[tuple[str, float], ...], int] = {}  # needs -> its kind
         self.generation = 0  # robots, their capabilities or the model changed
         # what the planner is told of since it last decided
         self._changed = False
         self.freed_log: list[str] = []
         self.entered_log: list[str] = []
+        self.left_log: list[str] = []
         self._deferred = 0
 
     # -- reading --------------------------------------------------------------------------
@@ -217,7 +218,7 @@ class Fleet:
                labels: Iterable[object] = (), requester: str | None = None,
                request_id: str | None = None, earliest_start: float | None = None,
                location: Mapping[str, float] | None = None, duration: float | None = None,
-               task_id: str | None = None, loc: tuple = ("query",)
+               task_id: str | None = None, loc: Loc = ("query",)
                ) -> tuple[TaskState, list[Event]]:
         """A new task; the same ``request_id`` again returns the first task and does
         nothing (a client may retry safely). Errors about the query are at ``loc``.
@@ -364,6 +365,7 @@ class Fleet:
         self._changed = False
         self.freed_log.clear()
         self.entered_log.clear()
+        self.left_log.clear()
         return events
 
     # -- the state transition -------------------------------------------------------------
@@ -439,6 +441,7 @@ class Fleet:
         task.apply(event)
         if kind == EventType.TASK_DISPATCHED:
             del self._queued[task.id]
+            self.left_log.append(task.id)
             for name in task.assigned_to:
                 robot = self.robots[name]
                 robot.task = task.id
@@ -454,7 +457,8 @@ class Fleet:
             self._queued[task.id] = task
             self.entered_log.append(task.id)
         elif kind in ENDINGS:
-            self._queued.pop(task.id, None)
+            if self._queued.pop(task.id, None) is not None:
+                self.left_log.append(task.id)
             self._release(task)
             self.retention.retire(task.id, self.tasks, self.by_request)
 
@@ -530,7 +534,7 @@ class Fleet:
         else:
             self._idle.discard(name)
 
-    def _open(self, task_id: str, allowed: tuple, verb: str) -> TaskState:
+    def _open(self, task_id: str, allowed: tuple[str, ...], verb: str) -> TaskState:
         task = self.task(task_id)
         if task.status not in allowed:
             raise FleetError(f"task '{task_id}' is {task.status}: it cannot {verb}",

@@ -19,7 +19,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
-from ..core.errors import InputError
+from ..core.errors import InputError, Loc
 from ..core.query import Query
 from .events import ENDINGS, Event, EventType, Location
 
@@ -134,7 +134,7 @@ def check_battery(value: object) -> float | None:
     return float(value)
 
 
-def check_location(value: object, loc: tuple = ("location",)) -> Location | None:
+def check_location(value: object, loc: Loc = ("location",)) -> Location | None:
     if value is None:
         return None
     if not isinstance(value, dict) or set(value) - {"x", "y"} or not {"x", "y"} <= set(value):

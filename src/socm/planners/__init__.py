@@ -18,7 +18,7 @@ it.
 
 from __future__ import annotations
 
-from ..core.errors import InputError
+from ..core.errors import InputError, Loc
 from .auction import AuctionPlanner
 from .base import (
     Action,
@@ -52,7 +52,7 @@ DEFAULT = "ranked"
 
 
 def make_planner(name: str, context: PlanContext | None = None, *, live: bool = False,
-                 loc: tuple = ("planner",)) -> Planner:
+                 loc: Loc = ("planner",)) -> Planner:
     """A new planner ``name`` (one of :data:`PLANNERS`); with ``live``, only one that can
     run a live fleet."""
     cls = PLANNERS.get(name) if isinstance(name, str) else None

@@ -31,7 +31,7 @@ def minimal_teams(need: Mapping[str, float], types: Sequence[Mapping[str, float]
     found: set[tuple[int, ...]] = set()
     steps = 0
 
-    def grow(team: tuple[int, ...], covered: frozenset) -> None:
+    def grow(team: tuple[int, ...], covered: frozenset[str]) -> None:
         nonlocal steps
         steps += 1
         if steps > MAX_TEAM_STEPS:

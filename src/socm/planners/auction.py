@@ -34,7 +34,7 @@ class AuctionPlanner(PlansAhead):
             for task in waiting:
                 eta = {n: at + view.travel_time(place, task.place)
                        for n, (place, at) in ends.items()}
-                order = sorted(self.plans, key=lambda n, e=eta: (e[n], n))
+                order = [n for _, n in sorted((at, n) for n, at in eta.items())]
                 need, able = capable(task.needs, [view.capabilities(n) for n in order])
                 robots = soonest_team(need, able, order)
                 if robots is None:

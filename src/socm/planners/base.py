@@ -108,7 +108,8 @@ class FleetView(Protocol):
     next free (its task's place and expected end while it holds one). ``freed``:
     rows freed or gone down since the planner last decided, in order;
     ``entered``: tasks that entered the queue since then (new, or back after a
-    failure), in order.
+    failure), in order; ``left``: tasks that left it since then by no action of
+    the planner's (canceled, failed, or sent by another process's planner).
     """
 
     @property
@@ -141,6 +142,8 @@ class FleetView(Protocol):
     def freed(self) -> Sequence[int]: ...
     @property
     def entered(self) -> Sequence[str]: ...
+    @property
+    def left(self) -> Sequence[str]: ...
 
     @property
     def queue(self) -> Sequence[TaskView]:

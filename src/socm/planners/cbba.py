@@ -25,6 +25,7 @@ insertion position, the lower item index and the lower agent index.
 from __future__ import annotations
 
 import operator
+from collections.abc import Mapping
 from dataclasses import dataclass
 from functools import cached_property
 from typing import ClassVar
@@ -381,12 +382,12 @@ class CbbaPlanner(PlansAhead):
             team = {int(won.winners[j]): arrive[int(won.winners[j]), j] for j in items}
             team = _without_spares(task, team, caps)
             planned.append((max(team.values()), task.id, k, [agents[i] for i in team]))
-        for start, _, k, team in sorted(planned):
-            self.add(waiting[k], team, start)  # members end where and when it does
+        for start, _, k, members in sorted(planned):
+            self.add(waiting[k], members, start)  # they end where and when it does
 
 
 def _without_spares(task: TaskView, team: dict[int, float],
-                    caps: list) -> dict[int, float]:
+                    caps: list[Mapping[str, float]]) -> dict[int, float]:
     """Drop members the others make spare, the latest to arrive first."""
     for i in sorted(team, key=lambda i: (-team[i], i)):
         rest = [caps[o] for o in team if o != i]

@@ -58,13 +58,25 @@ class _Online:
         self._kinds: dict[int, _Kind] = {}
         self._needs: dict[int, dict[str, float]] = {}
         self._waiting: dict[int, dict[str, None]] = {}  # kind -> undecided tasks
+        self._kind_of: dict[str, int] = {}  # of the undecided tasks
         self._held: dict[str, list[str]] = {}  # task -> its team, while some are busy
         self._holder: dict[str, str] = {}      # robot -> the task held for it
 
     def plan(self, view: FleetView) -> Plan:
-        if view.generation != self._generation:  # other robots or another model
-            self._generation, self._kinds = view.generation, {}
-        return _Decision(self, view).run()
+        decision = _Decision(self, view)
+        if view.generation != self._generation:  # other robots or another model: the
+            # kinds are numbered afresh, and a hold with a robot that left is decided anew
+            self._generation, self._kinds, self._needs = view.generation, {}, {}
+            undecided = [t for tasks in self._waiting.values() for t in tasks]
+            self._waiting, self._kind_of = {}, {}
+            for task_id, team in list(self._held.items()):
+                if any(n not in view.index for n in team):
+                    decision._unhold(task_id)
+                    undecided.append(task_id)
+            for task_id in undecided:
+                if view.queued(task_id):
+                    decision._wait(task_id)
+        return decision.run()
 
     def _kind(self, view: FleetView, kind: int) -> _Kind:
         table = self._kinds.get(kind)
@@ -88,23 +100,26 @@ class _Decision:
     def __init__(self, planner: _Online, view: FleetView):
         self.p, self.view = planner, view
         self.actions: list[Action] = []
-        self.free = view.free.copy()
-        self.next_free, self.next_place = view.next_free.copy(), view.next_place.copy()
+        # the view's own until this call sends a task (then copies it changes)
+        self.free, self.next_free, self.next_place = view.free, view.next_free, view.next_place
+        self._copied = False
 
     def run(self) -> Plan:
         p, view = self.p, self.view
+        for task_id in view.left:  # canceled, or sent by another: no longer ours to decide
+            if task_id in p._held:
+                self._unhold(task_id)
+            kind = p._kind_of.pop(task_id, None)
+            if kind is not None:
+                del p._waiting[kind][task_id]
         for task_id in view.entered:
-            if view.queued(task_id) and task_id not in p._held:
-                self._wait(task_id)
-        for task_id in [t for t, team in p._held.items()  # gone: canceled, or robots left
-                        if not view.queued(t) or any(n not in view.index for n in team)]:
-            self._unhold(task_id)
-            if view.queued(task_id):
+            if task_id not in p._held:
                 self._wait(task_id)
         for i in view.freed:  # free or gone down since the last decision
-            task_id = p._holder.get(view.names[i])
-            if task_id is None:
+            held = p._holder.get(view.names[i])
+            if held is None:
                 continue
+            task_id = held
             members = self._rows(p._held[task_id])
             if not view.alive[members].all():  # a member is down: decided anew
                 self._unhold(task_id)
@@ -137,7 +152,8 @@ class _Decision:
                 taken[members] = True
         return Plan(self.actions)
 
-    def _best_of_kind(self, kind: int, pool: np.ndarray, has: np.ndarray):
+    def _best_of_kind(self, kind: int, pool: np.ndarray, has: np.ndarray
+                      ) -> tuple[tuple[float, ...], str, list[int]] | None:
         p, view = self.p, self.view
         table = p._kind(view, kind)
         usable = table.usable.get(has.tobytes())
@@ -151,13 +167,9 @@ class _Decision:
             table.usable[has.tobytes()] = usable
         if not len(usable):
             return None
-        waiting = p._waiting[kind]
-        for gone in [t for t in waiting if not view.queued(t)]:  # canceled meanwhile
-            del waiting[gone]
-        if not waiting:
-            return None
-        ids = list(waiting)
-        tasks = [view.task(t) for t in ids]
+        ids = list(p._waiting[kind])
+        task_of = view.task
+        tasks = [task_of(t) for t in ids]
         places = np.array([t.place for t in tasks], dtype=np.intp)
         when_free, where = ((self.next_free, self.next_place) if p.ahead
                             else (view.ready, view.place))
@@ -187,15 +199,20 @@ class _Decision:
         task = view.task(task_id)
 
         def eta(i: int) -> float:
-            return max(view.now, view.ready[i]) + view.travel_time(view.place[i], task.place)
+            return max(view.now, float(view.ready[i])) + view.travel_time(view.place[i],
+                                                                          task.place)
 
         order = sorted(members, key=lambda i: (eta(i), i))
         self.actions.append(Assign(task_id, tuple(view.names[i] for i in order)))
         arrive = max(view.arrival(i, task) for i in order)
+        if not self._copied:
+            self.free, self.next_free = self.free.copy(), self.next_free.copy()
+            self.next_place, self._copied = self.next_place.copy(), True
         self.free[members] = False
         self.next_free[members] = arrive + task.duration
         self.next_place[members] = task.place
         self.p._waiting[task.kind].pop(task_id, None)
+        self.p._kind_of.pop(task_id, None)
 
     def _go_ahead(self, task_id: str, members: list[int]) -> None:
         place = self.view.task(task_id).place
@@ -205,7 +222,7 @@ class _Decision:
 
     def _hold(self, task_id: str, members: list[int]) -> None:
         p = self.p
-        del p._waiting[self.view.task(task_id).kind][task_id]
+        del p._waiting[p._kind_of.pop(task_id)][task_id]
         team = [self.view.names[i] for i in members]
         p._held[task_id] = team
         p._holder.update(dict.fromkeys(team, task_id))
@@ -221,6 +238,7 @@ class _Decision:
         task = self.view.task(task_id)
         self.p._needs.setdefault(task.kind, dict(task.needs))
         self.p._waiting.setdefault(task.kind, {})[task_id] = None
+        self.p._kind_of[task_id] = task.kind
 
     def _rows(self, names: list[str]) -> list[int]:
         return [self.view.index[n] for n in names]

@@ -38,7 +38,7 @@ class RankedPlanner:
 
     def plan(self, view: FleetView) -> Plan:
         actions: list[Action] = []
-        free = {view.names[i] for i in np.flatnonzero(view.free)}
+        free = {view.names[int(i)] for i in np.flatnonzero(view.free)}
         if not free:
             return Plan(actions)
         for task in view.queue:

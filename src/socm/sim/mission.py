@@ -10,6 +10,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from ..core.errors import InputError
+from ..fleet.dispatch import travel_time, travel_times
 from ..io.mrta import MAX_VALUE, MRTAInstance
 
 __all__ = ["Battery", "Mission", "SimRobot", "SimTask"]
@@ -83,14 +84,16 @@ class Mission:
     def travel_time(self, a: int, b: int) -> float:
         if self.travel is not None:
             return float(self.travel[a, b])
-        return float(np.hypot(*(self.coords[a] - self.coords[b]))) / self.speed
+        assert self.coords is not None
+        return travel_time(self.coords, self.speed, a, b)
 
     def travel_times(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         """Travel times from each place of ``a`` (rows) to each of ``b`` (columns)."""
         if self.travel is not None:
-            return self.travel[np.ix_(a, b)]
-        gap = self.coords[a][:, None, :] - self.coords[b][None, :, :]
-        return np.hypot(gap[..., 0], gap[..., 1]) / self.speed
+            out: np.ndarray = self.travel[np.ix_(a, b)]
+            return out
+        assert self.coords is not None
+        return travel_times(self.coords, self.speed, a, b)
 
     def failing(self, failures) -> Mission:
         """The same mission with robots failing: ``(time, robot)`` pairs."""
@@ -144,7 +147,9 @@ class Mission:
         return replace(self, battery=battery)
 
     def _places(self) -> int:
-        return len(self.travel) if self.travel is not None else len(self.coords)
+        places = self.travel if self.travel is not None else self.coords
+        assert places is not None
+        return len(places)
 
     @classmethod
     def from_instance(cls, instance: MRTAInstance) -> Mission:
@@ -154,7 +159,7 @@ class Mission:
         robots = tuple(SimRobot(name, {skills[s]: 1.0 for s in np.flatnonzero(row)})
                        for name, row in zip(instance.robots, instance.Q, strict=True))
         n = instance.n_tasks
-        before = {t: [] for t in range(1, n + 1)}
+        before: dict[int, list[str]] = {t: [] for t in range(1, n + 1)}
         for a, b in instance.precedence:
             before[b].append(f"task_{a}")
         tasks = tuple(SimTask(f"task_{t}", t, float(instance.T_e[t]),

@@ -19,9 +19,11 @@ __all__ = ["EngineView", "carry_out"]
 
 class EngineView:
     """The :class:`~socm.sim.engine.Engine` as a :class:`~socm.planners.base.FleetView`.
-    Robots never change during a run, so ``generation`` stays 0."""
+    Robots never change during a run, so ``generation`` stays 0, and only the planner
+    takes tasks out of the queue, so ``left`` stays empty."""
 
     generation = 0
+    left: Sequence[str] = ()  # only the planner takes tasks out of the queue here
 
     def __init__(self, engine: Engine):
         self._engine = engine
