@@ -24,7 +24,7 @@ from cli_helpers import error_line, listing, run
 from socm import SOCM, ScenarioWarning, load_scenario
 from socm.cli import main
 from socm.core.scenario import validate_scenario
-from socm.research.reproduce import FIGURES
+from socm.plots import FIGURES
 
 PNG = b"\x89PNG\r\n\x1a\n"
 TASK_IDS = ["Door", "PU", "PD", "Fire-D", "Stairs", "R-S", "PTR", "PTW", "Float", "Fire-ex"]
@@ -600,6 +600,9 @@ def test_internal_error_is_one_line_and_exit_1(cwd, capsys, monkeypatch):
 
 
 # -- reproduce ------------------------------------------------------------------------
+PAPER_FIGURES = [w.file for w in FIGURES.reproduce]
+
+
 @pytest.fixture(scope="module")
 def reproduction(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("repro") / "out"
@@ -616,11 +619,11 @@ def _without_seconds(report: dict) -> dict:
 
 
 def test_reproduce_writes_figures_and_reports(reproduction):
-    assert listing(reproduction) == sorted([*FIGURES.values(), "report.md", "report.json"])
-    assert len(FIGURES) == 8
-    assert sorted(name.split("_")[0] for name in FIGURES.values()) == [
+    assert listing(reproduction) == sorted([*PAPER_FIGURES, "report.md", "report.json"])
+    assert len(PAPER_FIGURES) == 8
+    assert sorted(name.split("_")[0] for name in PAPER_FIGURES) == [
         "fig2a", "fig2b", "fig3", "fig4", "fig5", "fig6", "fig7", "fig8"]
-    for name in FIGURES.values():
+    for name in PAPER_FIGURES:
         assert (reproduction / name).read_bytes()[:8] == PNG
     # The staging directory beside it is gone.
     assert listing(reproduction.parent) == ["out"]
@@ -684,7 +687,7 @@ def test_reproduce_is_deterministic(cwd, capsys, reproduction):
     first = json.loads((reproduction / "report.json").read_text(encoding="utf-8"))
     second = json.loads((cwd / "again" / "report.json").read_text(encoding="utf-8"))
     assert _without_seconds(first) == _without_seconds(second)
-    for name in FIGURES.values():
+    for name in PAPER_FIGURES:
         assert (cwd / "again" / name).read_bytes() == (reproduction / name).read_bytes(), name
 
 

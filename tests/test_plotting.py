@@ -1,4 +1,4 @@
-"""Tests of socm.plotting: what is drawn, where, and deterministic PNG output."""
+"""Tests of socm.plots: what is drawn, where, and deterministic PNG output."""
 
 from __future__ import annotations
 
@@ -13,6 +13,7 @@ from matplotlib.text import Text
 import socm
 from socm import plots as plotting
 from socm.io.generate import generate_scenario
+from socm.plots import lattice
 
 
 @pytest.fixture(scope="module")
@@ -231,7 +232,7 @@ def test_domains_markers_cover_each_robots_units(model):
         points = _by_gid(fig, f"robot-{k}")
         got = {(int(y), int(x)) for x, y in points.get_offsets()}
         assert got == {(int(r), int(c)) for r, c in zip(*np.nonzero(owners == k), strict=True)}
-        shapes.add(plotting.ROBOT_MARKERS[k])
+        shapes.add(lattice.ROBOT_MARKERS[k])
         colour = tuple(points.get_edgecolor()[0])
         assert colour not in {tuple(_by_gid(fig, f"robot-{j}").get_edgecolor()[0])
                               for j in range(k)}
@@ -286,7 +287,7 @@ def test_paper_figures_keep_their_size_and_have_no_key(model):
     for fig in (plotting.domains_figure(model), plotting.contextual_map_figure(model),
                 plotting.feature_map_figure(model.task_bmus_, model.lattice_shape,
                                             model.scenario_.task_ids)):
-        assert tuple(fig.get_size_inches()) == plotting.FIGSIZE
+        assert tuple(fig.get_size_inches()) == lattice.FIGSIZE
         assert _key(fig) == {}
         assert _texts_outside(fig) == []
 
@@ -301,7 +302,7 @@ def test_big_map_names_each_task_once_not_each_unit(big, big_domains):
         task = ids.index(key.get(text.get_text(), text.get_text()))
         x, y = text.get_position()  # on a unit of its task, up to a unit aside
         assert task in grid[round(y), max(0, int(np.floor(x)) - 1):int(np.ceil(x)) + 2]
-        assert text.get_fontsize() >= plotting.MIN_FONTSIZE
+        assert text.get_fontsize() >= lattice.MIN_FONTSIZE
     assert len({t.get_text() for t in ax.texts}) == len(ax.texts)  # each task once
     _assert_apart(fig, ax.texts)
 
@@ -314,7 +315,7 @@ def test_big_map_fits_in_the_figure_with_legend_and_key(big, big_domains):
     _assert_apart(fig, [ax, robots, key])
     # the map keeps units of at least MIN_UNIT_INCHES: the figure grows instead
     (box,) = _extents(fig, [ax])
-    assert min(box.width, box.height) / 100 >= 0.99 * plotting.MIN_UNIT_INCHES * fig.dpi
+    assert min(box.width, box.height) / 100 >= 0.99 * lattice.MIN_UNIT_INCHES * fig.dpi
 
 
 def test_forty_long_robot_names_wrap_and_stay_distinct():
@@ -407,3 +408,18 @@ def test_figures_are_six_inches_at_120_dpi(model):
     fig = plotting.domains_figure(model)
     assert tuple(fig.get_size_inches()) == (6.0, 6.0)
     assert fig.dpi == 120
+
+
+# -- the list of figure writers ----------------------------------------------------------
+def test_every_figure_socm_writes_is_listed_once():
+    files = [w.file for writers in plotting.FIGURES for w in writers]
+    assert len(files) == len(set(files)) == 14
+    assert all(name.endswith(".png") for name in files)
+
+
+def test_write_figures_skips_a_figure_with_nothing_to_draw(model, tmp_path):
+    writers = (plotting.FigureWriter("none.png", lambda m: None),
+               plotting.FigureWriter("qe.png", lambda m: plotting.qe_figure(
+                   m.map_.qe_history_, m.map_.qe_interval, m.iterations)))
+    assert plotting.write_figures(writers, model, tmp_path) == [tmp_path / "qe.png"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["qe.png"]

@@ -229,7 +229,7 @@ def show_cmd(
     robots: RobotsOpt = None,
 ) -> None:
     """Draw the contextual map with the robot domains, and a query's BMU."""
-    from .. import plots as plotting
+    from .. import plots
 
     if output.suffix.lower() != ".png":
         raise typer.BadParameter(f"the figure is written as PNG; use a .png name, got "
@@ -266,9 +266,9 @@ def show_cmd(
                       if c["probability"] >= 0.1 * top}
             strong = {f: w for f, w in a.recalled.items() if w >= 0.5}
             title += f"\nrecalled: {weights_text(strong)}"
-    fig = plotting.domains_figure(model, query_bmu=bmu, title=title, recall=recall)
+    fig = plots.domains_figure(model, query_bmu=bmu, title=title, recall=recall)
     with atomic_path(output) as tmp:
-        plotting.save_figure(fig, tmp)
+        plots.save_figure(fig, tmp)
     out.print(f"wrote {output}")
 
 

@@ -75,9 +75,10 @@ def bench_cmd(
             bar.update(tasks[stage], completed=done)
 
         result = run_bench(plan, quick, progress=advance)
-    write_bench(result, out_dir)
+    written = write_bench(result, out_dir)
     if as_json:
         print_json(result)
     else:
         sys.stdout.write(bench_markdown(result))
-        out.print(f"wrote bench.md, bench.json, agreement.png and scaling.png to {out_dir}/")
+        *names, last = (p.name for p in written)
+        out.print(f"wrote {', '.join(names)} and {last} to {out_dir}/")

@@ -169,12 +169,9 @@ def _write_run(mission, result, out_dir: Path) -> None:
     import json
 
     from ..io import staged_directory
-    from ..plots import gantt_figure, routes_figure, save_figure
+    from ..plots import FIGURES, MissionRun, write_figures
 
     with staged_directory(out_dir) as staging:
-        save_figure(gantt_figure(result, [r.name for r in mission.robots]),
-                    staging / "gantt.png")
-        if mission.coords is not None:
-            save_figure(routes_figure(mission, result), staging / "routes.png")
+        write_figures(FIGURES.simulate, MissionRun(mission, result), staging)
         run = {**result.to_dict(), "schedule": result.schedule}
         (staging / "run.json").write_text(json.dumps(run, indent=1, allow_nan=False) + "\n")

@@ -1,864 +1,153 @@
-"""Figures of the paper (Figs. 2-8) drawn with matplotlib's object API.
+"""Every figure socm draws, with matplotlib's object API, by subject:
 
-Every function builds and returns a fresh :class:`matplotlib.figure.Figure`
-(no pyplot state, Agg canvas); :func:`save_figure` writes it as a PNG.
+- :mod:`socm.plots.lattice`: the paper's figures of the map (Figs. 2-8): feature
+  map, quantization error, contextual map, robot domains with a query and a cue's
+  recall;
+- :mod:`socm.plots.missions`: the mission simulator's Gantt chart per robot and
+  map of routes;
+- :mod:`socm.plots.bench`: the benches' agreement, scaling, gaps to the optimum and
+  tasks done over time;
+- :mod:`socm.plots._common`: what they share: figures on the Agg canvas, the
+  resolution, a layout fixed once, and :func:`save_figure`.
 
-Lattice figures are 6 x 6 in for the paper's 8 x 8 map, with a task id on
-every unit. For big lattices, long ids or many robots they grow, and take the
-lattice's shape, rather than shrink the text: each task is then written once,
-as a short code when its id is too long, and a key lists the codes.
+Every figure function builds and returns a fresh :class:`matplotlib.figure.Figure`
+(no pyplot state); :func:`save_figure` writes it as a PNG, the same bytes for the
+same figure.
 
-The lattice is drawn as it is indexed: unit ``(row, col)`` sits at
-``x = col``, ``y = row``, with the y-axis inverted so row 0 is at the top.
+:data:`FIGURES` lists every figure socm writes, by the command that writes it: the
+file's name and how it is drawn from what that command has. The commands write
+their figures through it (:func:`write_figures`); a new figure goes there.
+
+This package loads matplotlib: ``import socm`` does not import it.
 """
 
 from __future__ import annotations
 
-import functools
-import warnings
-from collections.abc import Sequence
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any, Generic, NamedTuple, TypeVar
 
-import matplotlib
-import numpy as np
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.collections import LineCollection
-from matplotlib.colors import to_rgba
-from matplotlib.figure import Figure
-from matplotlib.layout_engine import PlaceHolderLayoutEngine
-from matplotlib.legend import Legend
-from matplotlib.lines import Line2D
-from matplotlib.patches import Patch
-from matplotlib.patheffects import withStroke
-from matplotlib.text import Text
-from scipy import ndimage
+from ._common import DPI, save_figure
+from .bench import agreement_figure, completion_figure, gaps_figure, scaling_figure
+from .lattice import (
+    PaperRun,
+    border_segments,
+    contextual_map_figure,
+    domains_figure,
+    feature_map_figure,
+    qe_figure,
+)
+from .missions import MissionRun, Places, Schedule, gantt_figure, routes_figure
 
 if TYPE_CHECKING:
-    from matplotlib.axes import Axes
-    from matplotlib.transforms import Bbox
-
-    from ..core.model import SOCM
+    from matplotlib.figure import Figure
 
 __all__ = [
+    "DPI",
+    "FIGURES",
+    "FigureWriter",
+    "Figures",
+    "MissionRun",
+    "PaperRun",
+    "Places",
+    "Schedule",
     "agreement_figure",
-    "scaling_figure",
     "border_segments",
+    "completion_figure",
     "contextual_map_figure",
     "domains_figure",
     "feature_map_figure",
+    "gaps_figure",
+    "gantt_figure",
     "qe_figure",
+    "routes_figure",
     "save_figure",
+    "scaling_figure",
+    "write_figures",
 ]
 
-FIGSIZE = (6.0, 6.0)
-DPI = 120
-# Markers and text are sized for units of MAP_INCHES / max(rows, cols) (the constrained layout of
-# the paper's 6 x 6 in figures gives their 8 x 8 map a little less, about 4.8 in).
-MAP_INCHES = 0.85 * min(FIGSIZE)
-MIN_UNIT_INCHES = 0.08  # a bigger lattice grows the figure instead: a 100 x 100 map is 8 in wide
-MIN_FONTSIZE = 5.0  # about 8 pixels at DPI
-# Every unit carries its task id only if the widest id fills at most this share of a unit, and
-# there are at most FULL_LABEL_MAX_UNITS units: each text costs milliseconds to lay out and draw.
-FULL_LABEL_FILL = 0.9
-FULL_LABEL_MAX_UNITS = 1024
-LABEL_SPAN = 3  # units an id written once per cluster may span, even beyond the cluster
-KEY_FONTSIZE = 7.0
-TICK_SPACING = 18.0  # points between lattice ticks, at least
-LINE_UNIT = 24.0  # units narrower than this (points) get proportionally thinner lines
-QUERY_MIN_POINTS = 14.0  # the query's X stays findable on a big lattice
-LAYOUT_SLACK = 0.3  # inches, per direction, for constrained layout's paddings
-ROBOT_MARKERS = ("o", "s", "^", "D", "v", "P", "*", "h", "<", ">", "p", "X")
-UNIT_COLOR = "#d9d9d9"
-BMU_COLOR = "#a6a6a6"
-CLUSTER_BORDER = {"colors": "#555555", "linewidths": 1.0}
-DOMAIN_BORDER = {"colors": "black", "linewidths": 3.5}
+S = TypeVar("S")
 
 
-# -- helpers ---------------------------------------------------------------------------
-def _floor_size(shape: tuple[int, int]) -> tuple[float, float]:
-    """The paper's 6 x 6 in figure, less the map a non-square lattice lacks on its short side."""
-    rows, cols = shape
-    longest = max(shape)
-    return (FIGSIZE[0] - MAP_INCHES * (1 - cols / longest),
-            FIGSIZE[1] - MAP_INCHES * (1 - rows / longest))
+@dataclass(frozen=True)
+class FigureWriter(Generic[S]):
+    """One figure socm writes: the file's name, and ``draw``, which makes the figure
+    from what the command writing it has (``None``: nothing to draw from this one)."""
+
+    file: str
+    draw: Callable[[S], Figure | None]
 
 
-def _glyphs_said_on_save(build):
-    """Building a figure measures its text, and matplotlib warns there once per
-    character its font lacks: keep those on the figure, for :func:`save_figure` to
-    say once."""
+class Figures(NamedTuple):
+    """The figures of each command, in the order they are written. (``socm show``
+    writes one :func:`domains_figure` to the file it is given, so has no entry.)"""
 
-    @functools.wraps(build)
-    def quiet(*args, **kwargs):
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always")
-            fig = build(*args, **kwargs)
-        fig._socm_missing_glyphs = _pass_on_all_but_glyphs(caught)
-        return fig
-
-    return quiet
+    reproduce: tuple[FigureWriter[PaperRun], ...]
+    """``socm reproduce``: the paper's Figs. 2-8."""
+    bench: tuple[FigureWriter[Mapping[str, Any]], ...]
+    """``socm bench``, from ``bench.json``: ``spread`` and ``scaling``."""
+    simulate: tuple[FigureWriter[MissionRun], ...]
+    """``socm simulate -o``: a run of a mission."""
+    simulate_bench: tuple[FigureWriter[Mapping[str, Any]], ...]
+    """``socm simulate bench``, from ``simulate.json``: ``static`` and ``dynamic``."""
 
 
-def _pass_on_all_but_glyphs(caught: list[warnings.WarningMessage]) -> set[str]:
-    """Warn again every caught warning but the missing-glyph ones; return those."""
-    missing = set()
-    for w in caught:
-        if issubclass(w.category, UserWarning) and str(w.message).startswith("Glyph "):
-            missing.add(str(w.message).split(" (")[0])
-        else:
-            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
-    return missing
-
-
-def _new_figure(shape: tuple[int, int]) -> Figure:
-    """A lattice figure at its smallest size; ``_finish`` grows it to fit its contents.
-
-    The Agg canvas gives the renderer that text is measured with before drawing.
-    """
-    fig = Figure(figsize=_floor_size(shape), dpi=DPI, layout="constrained")
-    FigureCanvasAgg(fig)
-    return fig
-
-
-def _freeze_layout(fig: Figure) -> Figure:
-    """Run the layout engine once and keep its result.
-
-    Constrained layout with equal-aspect axes does not converge: every draw
-    moves the axes slightly, so two saves of one figure would differ. After
-    this, drawing is a pure function of the figure's contents.
-    """
-    engine = fig.get_layout_engine()
-    if engine is not None and not isinstance(engine, PlaceHolderLayoutEngine):
-        fig.draw_without_rendering()
-        fig.set_layout_engine("none")
-    return fig
-
-
-def _lattice_axes(fig: Figure, shape: tuple[int, int], title: str | None) -> Axes:
-    """Axes showing a ``rows x cols`` lattice, row 0 at the top."""
-    rows, cols = shape
-    ax = fig.add_subplot()
-    ax.set_xlim(-0.5, cols - 0.5)
-    ax.set_ylim(rows - 0.5, -0.5)  # inverted: row 0 at the top
-    ax.set_aspect("equal")
-    step = _tick_step(_unit_points(shape))
-    ax.set_xticks(range(0, cols, step))
-    ax.set_yticks(range(0, rows, step))
-    ax.set_xlabel("column")
-    ax.set_ylabel("row")
-    ax.tick_params(length=0)
-    for spine in ax.spines.values():
-        spine.set_visible(False)
-    if title:
-        ax.set_title(title)
-    return ax
-
-
-def _tick_step(unit: float) -> int:
-    """1, 2, 5, 10, 20, ...: the first that keeps ticks ``TICK_SPACING`` points apart."""
-    steps = (m * 10**e for e in range(9) for m in (1, 2, 5))
-    return next(step for step in steps if step * unit >= TICK_SPACING)
-
-
-def _unit_points(shape: tuple[int, int]) -> float:
-    """Nominal side of one unit in points, for sizing markers and text."""
-    return max(72.0 * MAP_INCHES / max(shape), 72.0 * MIN_UNIT_INCHES)
-
-
-def _label_fontsize(shape: tuple[int, int]) -> float:
-    """Font of task ids written on every unit."""
-    return float(np.clip(_unit_points(shape) / 5.0, MIN_FONTSIZE, 10.0))
-
-
-def _cluster_fontsize(unit: float) -> float:
-    """Font of labels written once per cluster: these may span a few units."""
-    return float(np.clip(unit, MIN_FONTSIZE, 9.0))
-
-
-def _line_scale(shape: tuple[int, int]) -> float:
-    """Factor on line widths, so borders and marker edges do not fill small units."""
-    return min(1.0, _unit_points(shape) / LINE_UNIT)
-
-
-def _text_size(fig: Figure, text: str, fontsize: float) -> tuple[float, float]:
-    """Width and height of ``text`` in points, as ``fig``'s renderer will draw it."""
-    extent = Text(text=text, fontsize=fontsize, figure=fig).get_window_extent(
-        fig.canvas.get_renderer())
-    return extent.width * 72.0 / fig.dpi, extent.height * 72.0 / fig.dpi
-
-
-def _code(task: int) -> str:
-    """The short code of a task too long to write on the map: its number in the scenario."""
-    return str(task + 1)
-
-
-def _task_colors(n: int) -> np.ndarray:
-    """``n`` qualitative RGBA colours (tab10, tab20, then an evenly sampled turbo)."""
-    if n <= 10:
-        cmap = matplotlib.colormaps["tab10"]
-    elif n <= 20:
-        cmap = matplotlib.colormaps["tab20"]
-    else:
-        return matplotlib.colormaps["turbo"](np.linspace(0.05, 0.95, n))
-    return np.array([cmap(i) for i in range(n)])
-
-
-def _robot_styles(n: int) -> list[tuple[str, tuple[float, float, float, float]]]:
-    """Marker and colour of each robot.
-
-    Colours cycle every 8 robots (Dark2) and the markers shift by one each cycle,
-    so no two of the first 96 robots look alike.
-    """
-    cmap = matplotlib.colormaps["Dark2"]
-    return [(ROBOT_MARKERS[(k % cmap.N + k // cmap.N) % len(ROBOT_MARKERS)], cmap(k % cmap.N))
-            for k in range(n)]
-
-
-def _lighten(colors: np.ndarray, amount: float) -> np.ndarray:
-    """Blend RGBA colours towards white by ``amount`` in [0, 1]."""
-    out = np.array(colors, dtype=float)
-    out[..., :3] = out[..., :3] + (1.0 - out[..., :3]) * amount
-    return out
-
-
-def border_segments(grid: np.ndarray) -> list[tuple[tuple[float, float], tuple[float, float]]]:
-    """Line segments ``((x0, y0), (x1, y1))`` between side-adjacent units with different values.
-
-    ``grid`` has shape ``(rows, cols)``; a vertical segment at ``x = c + 0.5``
-    separates units ``(r, c)`` and ``(r, c + 1)``, a horizontal one at
-    ``y = r + 0.5`` separates ``(r, c)`` and ``(r + 1, c)``.
-    """
-    segments = []
-    for r, c in zip(*np.nonzero(grid[:, 1:] != grid[:, :-1]), strict=True):
-        segments.append(((c + 0.5, r - 0.5), (c + 0.5, r + 0.5)))
-    for r, c in zip(*np.nonzero(grid[1:, :] != grid[:-1, :]), strict=True):
-        segments.append(((c - 0.5, r + 0.5), (c + 0.5, r + 0.5)))
-    return [((float(a), float(b)), (float(x), float(y))) for (a, b), (x, y) in segments]
-
-
-def _draw_borders(ax: Axes, grid: np.ndarray, gid: str, style: dict) -> LineCollection:
-    scale = _line_scale(grid.shape)
-    lines = LineCollection(border_segments(grid), capstyle="round", zorder=3,
-                           colors=style["colors"], linewidths=style["linewidths"] * scale)
-    lines.set_gid(gid)
-    ax.add_collection(lines)
-    return lines
-
-
-def _regions(grid: np.ndarray) -> tuple[np.ndarray, int]:
-    """Number every connected region of side-adjacent equal values: ``(numbers, count)``."""
-    numbers = np.empty(grid.shape, dtype=np.int64)
-    count = 0
-    for value in np.unique(grid):
-        found, n = ndimage.label(grid == value)
-        inside = found > 0
-        numbers[inside] = found[inside] - 1 + count
-        count += n
-    return numbers, count
-
-
-def _anchors(grid: np.ndarray) -> list[tuple[int, float, float, int]]:
-    """Where to label each value of ``grid``: ``(value, x, y, room)``, biggest region first.
-
-    A value is labelled once, on its largest region, at the unit farthest from the
-    region's edge (nearest its centroid on ties). ``x`` is the middle of the region's
-    horizontal run through that unit and ``room`` the run's length, in units.
-    """
-    cols = grid.shape[1]
-    regions, count = _regions(grid)
-    flat = regions.ravel()
-    sizes = np.bincount(flat, minlength=count)
-    r, c = np.divmod(np.arange(flat.size), cols)
-    padded = np.pad(regions, 1, constant_values=-1)  # -1: off the lattice, an edge too
-    inner = padded[1:-1, 1:-1]
-    edge = ((padded[:-2, 1:-1] != inner) | (padded[2:, 1:-1] != inner)
-            | (padded[1:-1, :-2] != inner) | (padded[1:-1, 2:] != inner))
-    depth = ndimage.distance_transform_edt(~edge).ravel()
-    off = ((r - np.bincount(flat, r, count)[flat] / sizes[flat]) ** 2
-           + (c - np.bincount(flat, c, count)[flat] / sizes[flat]) ** 2)
-    order = np.lexsort((off, -depth, flat))  # stable: the lowest index wins full ties
-    centres = order[np.r_[0, np.flatnonzero(np.diff(flat[order])) + 1]]  # one per region
-    # horizontal runs: a run starts at each row's start and wherever the region changes
-    starts = np.ones(grid.shape, dtype=bool)
-    starts[:, 1:] = regions[:, 1:] != regions[:, :-1]
-    starts = starts.ravel()
-    run = np.cumsum(starts) - 1
-    length = np.bincount(run)[run]
-    start_col = np.maximum.accumulate(np.where(starts, np.arange(flat.size), 0)) % cols
-    by_size = np.argsort(-sizes, kind="stable")
-    values = grid.ravel()[centres[by_size]]
-    _, largest = np.unique(values, return_index=True)  # each value's largest region
-    out = []
-    for region in by_size[np.sort(largest)]:
-        u = centres[region]
-        out.append((int(grid.flat[u]), float(start_col[u] + (length[u] - 1) / 2), float(r[u]),
-                    int(length[u])))
-    return out
-
-
-def _write_labels(ax: Axes, labels: list[tuple[float, float, tuple[str, ...]]],
-                  shape: tuple[int, int], unit: float, fontsize: float) -> dict[int, str]:
-    """Write each label ``(x, y, texts)`` as the first of its texts that overlaps no label before.
-
-    ``x`` and ``y`` are in units; a label is moved, if needed, to lie inside the
-    lattice, and left out if all its texts overlap. A white halo keeps labels,
-    which may span units, legible across borders and markers.
-
-    Returns
-    -------
-    dict
-        The text written for the index of each label written.
-    """
-    rows, cols = shape
-    fig = ax.get_figure()
-    size = functools.cache(lambda text: _text_size(fig, text, fontsize))
-    boxes = np.empty((len(labels), 4))  # x, y, half width, half height of the labels written
-    written = {}
-    for i, (x0, y0, texts) in enumerate(labels):
-        for text in texts:
-            w, h = size(text)
-            hw, hh = (w / 2 + 1.0) / unit, h / 2 / unit  # 1 pt apart at least, side by side
-            x, y = _inside(x0, hw, cols), _inside(y0, hh, rows)
-            b = boxes[:len(written)]
-            if not np.any((np.abs(b[:, 0] - x) < b[:, 2] + hw)
-                          & (np.abs(b[:, 1] - y) < b[:, 3] + hh)):
-                boxes[len(written)] = x, y, hw, hh
-                written[i] = text
-                ax.text(x, y, text, ha="center", va="center", fontsize=fontsize, zorder=5,
-                        path_effects=[withStroke(linewidth=2.0, foreground="white")])
-                break
+def write_figures(writers: Sequence[FigureWriter[S]], source: S,
+                  directory: str | Path) -> list[Path]:
+    """Draw each of ``writers``' figures from ``source`` and save it into ``directory``
+    (e.g. ``write_figures(FIGURES.bench, result, out)``); the files written."""
+    written = []
+    for writer in writers:
+        fig = writer.draw(source)
+        if fig is not None:
+            written.append(save_figure(fig, Path(directory) / writer.file))
     return written
 
 
-def _inside(v: float, half: float, n: int) -> float:
-    """Centre ``v`` moved so ``v +- half`` lies in ``[-0.5, n - 0.5]``, or centred if too long."""
-    if 2 * half >= n:
-        return (n - 1) / 2
-    return min(max(v, half - 0.5), n - 0.5 - half)
+def _query_figure(name: str, number: int) -> Callable[[PaperRun], Figure]:
+    """Fig. ``number``: the domains with the BMU of the paper's test ``name``."""
+
+    def draw(run: PaperRun) -> Figure:
+        test = next(t for t in run.tests if t["name"] == name)
+        return domains_figure(run.model, query_bmu=tuple(test["bmu"]),
+                              title=f"Fig. {number}: {run.captions[name]} -> {test['robot']}")
+
+    return draw
 
 
-def _draw_contextual_map(ax: Axes, model: SOCM, lighten: float) -> tuple[float, list[Patch]]:
-    """Unit backgrounds coloured by task label, task ids or codes on the units, cluster borders.
-
-    Every unit carries its task id when all ids fit a unit (the paper's figures);
-    otherwise each task is written once, on its largest cluster's most central
-    unit, as its id if that is short or fits the cluster, else as a code (see
-    ``_code``).
-
-    Returns
-    -------
-    unit : float
-        The smallest unit side (points) at which the labels stay legible.
-    key : list of Patch
-        Colour and ``"code: id"`` of each task on the map not written as its id.
-    """
-    rows, cols = model.lattice_shape
-    labels = np.asarray(model.labels_).reshape(rows, cols)
-    task_ids = model.scenario_.task_ids
-    colors = _lighten(_task_colors(len(task_ids)), lighten)
-    ax.imshow(colors[labels], extent=(-0.5, cols - 0.5, rows - 0.5, -0.5),
-              interpolation="nearest", zorder=0)
-    _draw_borders(ax, labels, "cluster-borders", CLUSTER_BORDER)
-    fig = ax.get_figure()
-    unit = _unit_points((rows, cols))
-    size = _label_fontsize((rows, cols))
-    shown = np.unique(labels)
-    widest = max(_text_size(fig, task_ids[t], size)[0] for t in shown)
-    if rows * cols <= FULL_LABEL_MAX_UNITS and widest <= FULL_LABEL_FILL * unit:
-        for r in range(rows):
-            for c in range(cols):
-                ax.text(c, r, task_ids[labels[r, c]], ha="center", va="center",
-                        fontsize=size, zorder=5)
-        return widest / FULL_LABEL_FILL, []
-    size = _cluster_fontsize(unit)
-    anchors = _anchors(labels)
-    candidates = []  # the id if short or it fits the cluster, else (or if it overlaps) the code
-    for t, x, y, room in anchors:
-        room_points = FULL_LABEL_FILL * max(room, LABEL_SPAN) * unit
-        fits = _text_size(fig, task_ids[t], size)[0] <= room_points
-        candidates.append((x, y, (task_ids[t], _code(t)) if fits else (_code(t),)))
-    written = _write_labels(ax, candidates, (rows, cols), unit, size)
-    named = {anchors[i][0] for i, text in written.items() if text == task_ids[anchors[i][0]]}
-    key = [Patch(color=colors[t], label=f"{_code(t)}: {task_ids[t]}")
-           for t in shown if t not in named]
-    return unit, key
-
-
-def _draw_query(ax: Axes, shape: tuple[int, int], query_bmu: tuple[int, int] | None) -> None:
-    """A big red X on the query's BMU ``(row, col)``, under the unit's label (which keeps
-    its halo), so the label stays readable."""
-    if query_bmu is None:
-        return
-    r, c = (int(v) for v in query_bmu)
-    if not (0 <= r < shape[0] and 0 <= c < shape[1]):
-        raise ValueError(f"query_bmu {query_bmu} is outside the {shape[0]} x {shape[1]} lattice")
-    unit = _unit_points(shape)
-    (marker,) = ax.plot([c], [r], linestyle="none", marker="x", color="red",
-                        markersize=max(0.9 * unit, QUERY_MIN_POINTS),
-                        markeredgewidth=max(2.0, unit / 10), alpha=0.85, zorder=4)
-    marker.set_gid("query-bmu")
-
-
-def _loose_legend(fig: Figure, handles: list, **kwargs) -> Legend:
-    """A legend not added to ``fig``, to measure."""
-    return Legend(fig, handles, [h.get_label() for h in handles], **kwargs)
-
-
-def _add_key(fig: Figure, key: list[Patch], tall: float) -> Bbox:
-    """The task key at the right, in as many columns as keep it ``tall`` pixels at most."""
-    style = {"loc": "outside right upper", "fontsize": KEY_FONTSIZE, "title": "unit labels",
-             "title_fontsize": KEY_FONTSIZE, "alignment": "left", "frameon": False,
-             "handlelength": 1.0}
-    renderer = fig.canvas.get_renderer()
-    # entries are evenly spaced: columns of one and two entries give the pitch
-    one, two = (_loose_legend(fig, key[:n], **style).get_window_extent(renderer).height
-                for n in (1, 2))
-    per_column = max(1, int((tall - one) // (two - one)) + 1) if len(key) > 1 else 1
-    legend = fig.legend(handles=key, ncols=-(-len(key) // per_column), **style)
-    legend.set_gid("task-key")
-    return legend.get_window_extent(renderer)
-
-
-def _add_robot_legend(fig: Figure, robots: list[Line2D], wide: float, tall: float) -> Bbox:
-    """The robot legend at the bottom, in as many columns as fit ``wide`` pixels.
-
-    It gets more columns, and the figure grows wider, if that keeps it from
-    being taller than ``tall`` pixels.
-    """
-    style = {"loc": "outside lower center", "frameon": False}
-    renderer = fig.canvas.get_renderer()
-    # one column gives the widest entry and the pitch of the entries
-    probe = _loose_legend(fig, robots, ncols=1, **style)
-    column = probe.get_window_extent(renderer)
-    gap = probe.columnspacing * probe.prop.get_size_in_points() * fig.dpi / 72.0
-    fit = (wide + gap) // (column.width + gap)
-    short = -(-len(robots) // max(1, int(tall // (column.height / len(robots)))))
-    legend = fig.legend(handles=robots, ncols=int(np.clip(max(fit, short), 1, len(robots))),
-                        **style)
-    legend.set_gid("robot-legend")
-    return legend.get_window_extent(renderer)
-
-
-def _finish(fig: Figure, ax: Axes, shape: tuple[int, int], unit: float,
-            robots: list[Line2D] | None = None, key: list[Patch] | None = None) -> Figure:
-    """Add the task key beside the map and the robot legend under it; size and lay out ``fig``.
-
-    The figure grows from its floor size (``_floor_size``) until the map gets
-    ``unit`` points per lattice unit and the key and legend, wrapped into
-    columns, fit beside and under it. Everything is measured before layout: the
-    axes' ticks, labels and title and the legends have the same size wherever
-    constrained layout puts them.
-    """
-    renderer = fig.canvas.get_renderer()
-    dpi = fig.dpi
-    rows, cols = shape
-    map_w, map_h = cols * unit / 72.0, rows * unit / 72.0
-    # the map with its ticks, labels and title, in inches
-    ax.apply_aspect()
-    box = ax.get_window_extent(renderer)
-    xaxis, yaxis = ax.xaxis.get_tightbbox(renderer), ax.yaxis.get_tightbbox(renderer)
-    title = ax.title.get_window_extent(renderer)
-    overhang = max(0.0, title.width / dpi - map_w) / 2  # a wide title sticks out on both sides
-    body_w = (max((box.x0 - min(xaxis.x0, yaxis.x0)) / dpi, overhang) + map_w
-              + max(max(0.0, xaxis.x1 - box.x1) / dpi, overhang))
-    body_h = (max(title.y1, yaxis.y1) - box.y1 + box.y0 - xaxis.y0) / dpi + map_h
-    width, height = _floor_size(shape)
-    key_w = key_h = legend_h = 0.0
-    if key:
-        extent = _add_key(fig, key, max(body_h, MAP_INCHES) * dpi)
-        key_w, key_h = extent.width / dpi, extent.height / dpi
-    width = max(width, body_w + key_w + LAYOUT_SLACK)
-    if robots:
-        extent = _add_robot_legend(fig, robots, (width - LAYOUT_SLACK) * dpi, body_h * dpi)
-        width = max(width, extent.width / dpi + LAYOUT_SLACK)
-        legend_h = extent.height / dpi
-    height = max(height, max(body_h, key_h) + legend_h + LAYOUT_SLACK)
-    fig.set_size_inches(width, height)
-    if (width, height) != FIGSIZE:
-        # Constrained layout measures the room the axes' labels need from the box
-        # it gave the axes, but the labels sit around the map, which equal aspect
-        # shrinks inside that box: unless the box has the map's shape, the room
-        # comes out short and labels can be cut off. So start from the map's box.
-        # (The paper's square figures start close enough, and so keep their look.)
-        ax.apply_aspect()
-        ax.set_position(ax.get_position(original=False))
-        ax.set_in_layout(True)  # which set_position turns off
-    return _freeze_layout(fig)
-
-
-# -- figures ---------------------------------------------------------------------------
-@_glyphs_said_on_save
-def feature_map_figure(task_bmus: Sequence[int] | np.ndarray, lattice_shape: tuple[int, int],
-                       task_ids: Sequence[str], title: str | None = "Feature map") -> Figure:
-    """The feature map: every task id written at its best-matching unit (Fig. 2).
-
-    Parameters
-    ----------
-    task_bmus : sequence of int
-        Flat (row-major) BMU of every task, e.g. ``SOCM.task_bmus_``.
-    lattice_shape : (rows, cols)
-    task_ids : sequence of str
-        One abbreviation per task, in the order of ``task_bmus``.
-    title : str or None
-
-    Returns
-    -------
-    Figure
-        Grey units; tasks sharing a unit are stacked on it. When the units are
-        too small for that, BMUs are shaded darker and each gets one label: its
-        tasks' ids, or if too long their codes (numbers in the scenario), which a
-        key beside the map lists with the ids; a label that would overlap
-        another is left out.
-    """
-    rows, cols = (int(v) for v in lattice_shape)
-    shape = (rows, cols)
-    bmus = np.asarray(task_bmus, dtype=np.int64).ravel()
-    if len(bmus) != len(task_ids):
-        raise ValueError(f"got {len(bmus)} BMUs for {len(task_ids)} task ids")
-    if bmus.size and (bmus.min() < 0 or bmus.max() >= rows * cols):
-        raise ValueError(f"task_bmus must be flat indices in [0, {rows * cols})")
-    fig = _new_figure(shape)
-    ax = _lattice_axes(fig, shape, title)
-    r, c = np.indices(shape)
-    unit = _unit_points(shape)
-    ax.scatter(c.ravel(), r.ravel(), s=(0.85 * unit) ** 2, color=UNIT_COLOR, zorder=1)
-    size = _label_fontsize(shape)
-    stacks = [(int(bmu), np.flatnonzero(bmus == bmu)) for bmu in np.unique(bmus)]
-    widest = max((_text_size(fig, name, size)[0] for name in task_ids), default=0.0)
-    # stacks of ids where the ids fit a unit and a lone id (0.25 unit high) is legible
-    if widest <= FULL_LABEL_FILL * unit and 0.85 * 0.25 * unit >= MIN_FONTSIZE:
-        for bmu, tasks in stacks:
-            row, col = divmod(bmu, cols)
-            step = min(0.25, 0.9 / len(tasks))  # stacked labels share the unit's height
-            fontsize = min(size, 0.85 * step * unit)
-            for k, task in enumerate(tasks):
-                y = row + (k - (len(tasks) - 1) / 2) * step
-                ax.text(col, y, task_ids[task], ha="center", va="center", fontsize=fontsize,
-                        zorder=5)
-        return _finish(fig, ax, shape, widest / FULL_LABEL_FILL)
-    # Too small for stacks: one label per BMU, with its tasks' ids one to a line if
-    # they are short (and overlap no label), else their codes five to a line; BMUs
-    # are shaded, as a label that would still overlap is left out.
-    size = _cluster_fontsize(unit)
-    ax.scatter([b % cols for b, _ in stacks], [b // cols for b, _ in stacks],
-               s=(0.85 * unit) ** 2, color=BMU_COLOR, zorder=1)
-    ids = ["\n".join(task_ids[t] for t in tasks) for _, tasks in stacks]
-    labels = []
-    for (b, tasks), text in zip(stacks, ids, strict=True):
-        codes = "\n".join(",".join(_code(t) for t in tasks[i:i + 5])
-                          for i in range(0, len(tasks), 5))
-        fits = _text_size(fig, text, size)[0] <= FULL_LABEL_FILL * LABEL_SPAN * unit
-        labels.append((b % cols, b // cols, (text, codes) if fits else (codes,)))
-    written = _write_labels(ax, labels, shape, unit, size)
-    named = {int(t) for i, text in written.items() if text == ids[i] for t in stacks[i][1]}
-    key = [Patch(color="none", label=f"{_code(t)}: {name}")
-           for t, name in enumerate(task_ids) if t not in named]
-    return _finish(fig, ax, shape, unit, key=key)
-
-
-def qe_figure(qe_history: Sequence[float] | np.ndarray, qe_interval: int,
-              iterations: int) -> Figure:
-    """Quantization error against learning iteration (Fig. 3).
-
-    Parameters
-    ----------
-    qe_history : sequence of float
-        QE recorded after iterations ``qe_interval, 2 qe_interval, ...``; the
-        last value is after ``iterations`` (``SelfOrganizingMap.qe_history_``).
-    qe_interval, iterations : int
-
-    Returns
-    -------
-    Figure
-    """
-    qe = np.asarray(qe_history, dtype=float).ravel()
-    x = np.minimum(qe_interval * np.arange(1, len(qe) + 1), iterations)
-    fig = Figure(figsize=(6.0, 4.0), dpi=DPI, layout="constrained")
-    ax = fig.add_subplot()
-    ax.plot(x, qe, marker=".", color="tab:blue")
-    ax.set_xlabel("iteration")
-    ax.set_ylabel("quantization error")
-    ax.set_title("Quantization error")
-    ax.set_xlim(0, iterations)
-    ax.grid(alpha=0.3)
-    return _freeze_layout(fig)
-
-
-@_glyphs_said_on_save
-def contextual_map_figure(model: SOCM, query_bmu: tuple[int, int] | None = None,
-                          title: str | None = None) -> Figure:
-    """The contextual map: every unit labelled with its nearest task (Fig. 4).
-
-    Parameters
-    ----------
-    model : SOCM
-        A fitted model.
-    query_bmu : (row, col) or None
-        Marked with a red X when given.
-    title : str or None
-        Defaults to ``"Contextual map"``.
-
-    Returns
-    -------
-    Figure
-        Units coloured by task, task ids written on them, thin cluster borders.
-        When the ids do not fit every unit, each task is written once, on its
-        cluster's most central unit, as a code if its id is too long there;
-        a key beside the map lists the codes.
-    """
-    shape = model.lattice_shape
-    fig = _new_figure(shape)
-    ax = _lattice_axes(fig, shape, "Contextual map" if title is None else title)
-    unit, key = _draw_contextual_map(ax, model, lighten=0.35)
-    _draw_query(ax, shape, query_bmu)
-    return _finish(fig, ax, shape, unit, key=key)
-
-
-@_glyphs_said_on_save
-def domains_figure(model: SOCM, query_bmu: tuple[int, int] | None = None,
-                   title: str | None = None, recall: dict[int, float] | None = None) -> Figure:
-    """The contextual map with the robots' nested domains (Fig. 5; Figs. 6-8 with a query).
-
-    Parameters
-    ----------
-    model : SOCM
-        A fitted model.
-    query_bmu : (row, col) or None
-        The BMU of an allocated query (``Allocation.bmu``), marked with a red X.
-    title : str or None
-        Defaults to ``"Nested robot domains"``.
-    recall : dict of task index -> probability, optional
-        What a cue recalled (``Allocation.candidates``): every unit labelled with
-        one of these tasks is framed in red, the more probable the bolder.
-
-    Returns
-    -------
-    Figure
-        The lightened contextual map, one marker per robot on each unit it
-        owns, thick borders between domains and a legend of robot names,
-        wrapped into as many columns as fit the figure's width.
-    """
-    shape = model.lattice_shape
-    fig = _new_figure(shape)
-    ax = _lattice_axes(fig, shape, "Nested robot domains" if title is None else title)
-    unit, key = _draw_contextual_map(ax, model, lighten=0.65)
-    owners = np.asarray(model.domains_).reshape(shape)
-    names = model.scenario_.robot_names
-    side = _unit_points(shape)
-    handles = []
-    for k, (name, (marker, color)) in enumerate(zip(names, _robot_styles(len(names)),
-                                                    strict=True)):
-        r, c = np.nonzero(owners == k)
-        points = ax.scatter(c, r, s=(0.7 * side) ** 2, marker=marker,
-                            color=to_rgba(color, 0.45), edgecolors=color,
-                            linewidths=1.5 * _line_scale(shape), zorder=2, label=name)
-        points.set_gid(f"robot-{k}")
-        handles.append(Line2D([], [], linestyle="none", marker=marker, markersize=12,
-                              color=to_rgba(color, 0.45), markeredgecolor=color, label=name))
-    _draw_borders(ax, owners, "domain-borders", DOMAIN_BORDER)
-    if recall:
-        _draw_recall(ax, model, recall)
-    _draw_query(ax, shape, query_bmu)
-    return _finish(fig, ax, shape, unit, robots=handles, key=key)
-
-
-def _draw_recall(ax: Axes, model: SOCM, recall: dict[int, float]) -> None:
-    """Red frames on the units of the tasks a cue recalled, opacity by probability."""
-    shape = model.lattice_shape
-    labels = np.asarray(model.labels_)
-    top = max(recall.values())
-    units = np.flatnonzero(np.isin(labels, list(recall)))
-    r, c = np.divmod(units, shape[1])
-    alpha = np.array([0.25 + 0.75 * recall[int(labels[u])] / top for u in units])
-    frames = ax.scatter(c, r, s=(0.92 * _unit_points(shape)) ** 2, marker="s",
-                        facecolors="none", linewidths=2.5 * _line_scale(shape), zorder=4,
-                        edgecolors=[to_rgba("red", a) for a in alpha])
-    frames.set_gid("cue-recall")
-
-
-def gantt_figure(result, robots: Sequence[str]) -> Figure:
-    """A mission's schedule per robot (``result``: a :class:`~socm.research.simulate.Result`):
-    a bar for each task it worked, coalitions in one colour across their members."""
-    fig = Figure(figsize=(9, 0.9 + 0.35 * len(robots)), dpi=DPI, layout="constrained")
-    FigureCanvasAgg(fig)
-    ax = fig.add_subplot()
-    row = {name: i for i, name in enumerate(robots)}
-    colours = matplotlib.colormaps["tab20"]
-    for k, entry in enumerate(result.schedule):
-        for name in entry["robots"]:
-            ax.broken_barh([(entry["start"], entry["end"] - entry["start"])],
-                           (row[name] - 0.4, 0.8), facecolors=colours(k % 20),
-                           edgecolors="black", linewidth=0.4)
-        if len(robots) <= 40:
-            first = min(row[n] for n in entry["robots"])
-            ax.text((entry["start"] + entry["end"]) / 2, first, entry["task"].removeprefix(
-                "task_"), ha="center", va="center", fontsize=6)
-    ax.set_yticks(range(len(robots)), robots if len(robots) <= 40 else [""] * len(robots))
-    ax.invert_yaxis()
-    ax.set_xlabel("time (s)")
-    ax.set_title(f"{result.allocator}: makespan {result.makespan:.4g} s, "
-                 f"{result.completed} tasks done")
-    return fig
-
-
-def routes_figure(mission, result) -> Figure:
-    """Where the robots went (a mission with coordinates): each robot's tasks in the
-    order it started them, from its first place."""
-    fig = Figure(figsize=(6.5, 6.5), dpi=DPI, layout="constrained")
-    FigureCanvasAgg(fig)
-    ax = fig.add_subplot()
-    xy = mission.coords
-    places = [t.place for t in mission.tasks]
-    ax.scatter(xy[places, 0], xy[places, 1], s=12, c="0.4", zorder=2, label="tasks")
-    colours = matplotlib.colormaps["tab10"]
-    for i, robot in enumerate(mission.robots):
-        stops = [robot.place] + [mission.tasks[int(e["task"].removeprefix("task_")) - 1].place
-                                 for e in result.schedule if robot.name in e["robots"]]
-        if mission.end is not None and robot.name not in result.down:
-            stops.append(mission.end)  # (a robot that failed stays where it stopped)
-        ax.plot(xy[stops, 0], xy[stops, 1], "-", color=colours(i % 10), linewidth=1,
-                alpha=0.8, label=robot.name if len(mission.robots) <= 10 else None)
-    ax.scatter(*xy[mission.robots[0].place], marker="s", s=60, c="black", zorder=3,
-               label="start")
-    ax.set_aspect("equal")
-    ax.set_title(f"{result.allocator}: routes")
-    ax.legend(fontsize=7, loc="upper right")
-    return fig
-
-
-def save_figure(fig: Figure, path: str | Path, dpi: int = DPI) -> Path:
-    """Write ``fig`` as a PNG; the same figure always gives the same bytes.
-
-    The PNG carries no "Software" (version) text chunk, and a figure with an
-    active layout engine has its layout fixed first (see ``_freeze_layout``),
-    so the file depends only on what is drawn.
-
-    Returns
-    -------
-    Path
-        ``path``.
-    """
-    path = Path(path)
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        _freeze_layout(fig)
-        fig.savefig(path, format="png", dpi=dpi, metadata={"Software": None})
-    missing = _pass_on_all_but_glyphs(caught) | getattr(fig, "_socm_missing_glyphs", set())
-    if missing:
-        warnings.warn(f"{len(missing)} characters of the names have no glyph in the figure's "
-                      "font and are drawn as boxes", UserWarning, stacklevel=2)
-    return path
-
-
-def agreement_figure(spread: dict) -> Figure:
-    """Agreement with the oracle by query kind and method (``socm bench``).
-
-    Parameters
-    ----------
-    spread : dict
-        ``{method: {kind: {"mean", "min", "max", ...}}}`` as in the bench
-        result; a kind a method cannot answer (mean ``None``) is left out.
-    """
-    kinds = ("learned", "symbol_only", "novel")
-    methods = list(spread)
-    fig = Figure(figsize=(7.0, 4.0), dpi=DPI, layout="constrained")
-    ax = fig.add_subplot()
-    width = 0.8 / len(methods)
-    for j, method in enumerate(methods):
-        for i, kind in enumerate(kinds):
-            s = spread[method].get(kind)
-            x = i + (j - (len(methods) - 1) / 2) * width
-            if not s or s["mean"] is None:  # cannot answer: say so, not an empty bar
-                label = ax.text(x, 0.02, "n/a", rotation=90, ha="center", va="bottom",
-                                fontsize=7, color=f"C{j}")
-                label.set_gid(f"na-{method}-{kind}")
-                continue
-            err = [[s["mean"] - s["min"]], [s["max"] - s["mean"]]]
-            ax.bar(x, s["mean"], width, yerr=err, capsize=2, color=f"C{j}",
-                   label=method if method not in ax.get_legend_handles_labels()[1] else None)
-    ax.legend(loc="lower right", fontsize=8)
-    ax.set_xticks(range(len(kinds)), [k.replace("_", " ") for k in kinds])
-    ax.set_ylabel("agreement with the oracle")
-    ax.set_ylim(0, 1.05)
-    ax.set_title("Which robot? Agreement with the best-coverage robot (min-max bars)")
-    ax.grid(axis="y", alpha=0.3)
-    return _freeze_layout(fig)
-
-
-def scaling_figure(scaling: dict) -> Figure:
-    """Training and allocation time against tasks, features and lattice size (log axes)."""
-    fig = Figure(figsize=(12.0, 4.0), dpi=DPI, layout="constrained")
-    axes = fig.subplots(1, 3)
-    for ax, axis in zip(axes[:2], ("tasks", "features"), strict=True):
-        rows = scaling[axis]
-        x = [r[axis] for r in rows]
-        ax.loglog(x, [r["train_seconds"] for r in rows], "o-", label="train (s)")
-        ax.loglog(x, [r["allocate_seconds"] for r in rows], "s-", label="allocate (s/query)")
-        ax.set_xlabel(f"{axis} (lattice by eq. 1)")
-        ax.set_ylabel("seconds")
-        ax.set_title(f"SOCM time against {axis}")
-    ax = axes[2]
-    inputs = sorted({(r["inputs"], r["dim"]) for r in scaling["lattice"]})
-    for k, (n, d) in enumerate(inputs):
-        rows = [r for r in scaling["lattice"] if (r["inputs"], r["dim"]) == (n, d)]
-        units = [r["lattice"] ** 2 for r in rows]
-        ax.loglog(units, [r["train_seconds"] for r in rows], "o-", color=f"C{k}",
-                  label=f"socm {n:,}x{d}")
-        if all("minisom_train_seconds" in r for r in rows):
-            ax.loglog(units, [r["minisom_train_seconds"] for r in rows], "x--", color=f"C{k}",
-                      label=f"MiniSom {n:,}x{d}")
-    ax.set_xlabel("lattice units")
-    ax.set_ylabel("online training (s)")
-    ax.set_title("Training against lattice size")
-    for ax in axes:
-        ax.grid(alpha=0.3, which="both")
-        ax.legend(fontsize=7)
-    return _freeze_layout(fig)
-
-
-def gaps_figure(static: list[dict]) -> Figure:
-    """``socm simulate bench``: each allocator's mean gap to the MILP optimum per size
-    (bars), its largest gap (a tick above)."""
-    sizes = list(dict.fromkeys(row["size"] for row in static))
-    names = [n for n in dict.fromkeys(row["allocator"] for row in static) if n != "milp"]
-    fig = Figure(figsize=(7.0, 4.0), dpi=DPI, layout="constrained")
-    FigureCanvasAgg(fig)
-    ax = fig.add_subplot()
-    width = 0.8 / len(names)
-    rows = {(row["size"], row["allocator"]): row for row in static}
-    for j, name in enumerate(names):
-        x = np.arange(len(sizes)) + (j - (len(names) - 1) / 2) * width
-        mean = [100 * rows[s, name]["gap_mean"] for s in sizes]
-        top = [100 * rows[s, name]["gap_max"] for s in sizes]
-        ax.bar(x, mean, width, color=f"C{j}", label=name)
-        ax.scatter(x, top, marker="_", s=80, color=f"C{j}")
-    ax.set_xticks(range(len(sizes)), [f"{s} (tasks/robots/skills)" for s in sizes])
-    ax.set_ylabel("makespan over the optimum (%)")
-    ax.set_title("Static instances: mean gap to the MILP optimum (ticks: the largest)")
-    ax.grid(axis="y", alpha=0.3)
-    ax.legend(fontsize=8)
-    return fig
-
-
-def completion_figure(dynamic: dict) -> Figure:
-    """``socm simulate bench``: tasks done over time per allocator in the mission with
-    failures (dashed lines: the failures)."""
-    fig = Figure(figsize=(7.0, 4.0), dpi=DPI, layout="constrained")
-    FigureCanvasAgg(fig)
-    ax = fig.add_subplot()
-    for j, row in enumerate(dynamic["runs"]):
-        ends = row["completed_at"]
-        ax.step([0.0, *ends], np.arange(len(ends) + 1), where="post", color=f"C{j}",
-                label=f"{row['allocator']} (wait mean {row['wait_mean']:,.0f} s)")
-    for at, name in dynamic["failures"]:
-        ax.axvline(at, color="0.3", linestyle="--", linewidth=0.8)
-        ax.text(at, 0.98, f"{name} fails ", rotation=90, va="top", ha="right", fontsize=7,
-                transform=ax.get_xaxis_transform())
-    ax.set_xlabel("time (s)")
-    ax.set_ylabel("tasks done")
-    ax.set_title(f"{dynamic['tasks']} tasks arriving at {dynamic['rate']}/s, "
-                 f"{dynamic['robots']} robots")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8, loc="upper left")
-    return fig
+#: Every figure socm writes, by the command that writes it.
+FIGURES = Figures(
+    reproduce=(
+        FigureWriter("fig2a_feature_map_first_iteration.png", lambda run: feature_map_figure(
+            run.first_bmus, run.model.lattice_shape, run.model.scenario_.task_ids,
+            "Fig. 2a: feature map after 1 iteration")),
+        FigureWriter("fig2b_feature_map_final.png", lambda run: feature_map_figure(
+            run.model.task_bmus_, run.model.lattice_shape, run.model.scenario_.task_ids,
+            f"Fig. 2b: feature map after {run.model.iterations} iterations")),
+        FigureWriter("fig3_quantization_error.png", lambda run: qe_figure(
+            run.model.map_.qe_history_, run.model.map_.qe_interval, run.model.iterations)),
+        FigureWriter("fig4_contextual_map.png", lambda run: contextual_map_figure(
+            run.model, title="Fig. 4: contextual map")),
+        FigureWriter("fig5_robot_domains.png", lambda run: domains_figure(
+            run.model, title="Fig. 5: nested robot domains")),
+        FigureWriter("fig6_learned_door.png", _query_figure("learned", 6)),
+        FigureWriter("fig7_symbol_only_stairs.png", _query_figure("symbol_only", 7)),
+        FigureWriter("fig8_novel_task.png", _query_figure("novel", 8)),
+    ),
+    bench=(
+        FigureWriter("agreement.png", lambda result: agreement_figure(result["spread"])),
+        FigureWriter("scaling.png", lambda result: scaling_figure(result["scaling"])),
+    ),
+    simulate=(
+        FigureWriter("gantt.png", lambda run: gantt_figure(
+            run.result, [r.name for r in run.mission.robots])),
+        FigureWriter("routes.png", lambda run: None if run.mission.coords is None
+                     else routes_figure(run.mission, run.result)),
+    ),
+    simulate_bench=(
+        FigureWriter("simulate_static.png", lambda result: gaps_figure(result["static"])),
+        FigureWriter("simulate_dynamic.png",
+                     lambda result: completion_figure(result["dynamic"])),
+    ),
+)

@@ -585,18 +585,18 @@ def cue_markdown(cues: dict) -> list[str]:
     return lines
 
 
-def write_bench(result: dict, out_dir) -> list:
-    """Write bench.md, bench.json and the two plots into ``out_dir``; all or nothing."""
+def write_bench(result: dict, out_dir) -> list[Path]:
+    """Write bench.md, bench.json and the plots (``socm.plots.FIGURES.bench``) into
+    ``out_dir``; all or nothing. Returns the files written."""
     import json
 
-    from .. import plots as plotting
     from ..io.outputs import staged_directory
+    from ..plots import FIGURES, write_figures
 
+    names = ["bench.md", "bench.json"]
     with staged_directory(out_dir) as staging:
-        (staging / "bench.md").write_text(bench_markdown(result), encoding="utf-8")
-        (staging / "bench.json").write_text(json.dumps(result, indent=2, allow_nan=False) + "\n",
-                                            encoding="utf-8")
-        plotting.save_figure(plotting.agreement_figure(result["spread"]),
-                             staging / "agreement.png")
-        plotting.save_figure(plotting.scaling_figure(result["scaling"]), staging / "scaling.png")
-    return sorted(Path(out_dir).iterdir())
+        (staging / names[0]).write_text(bench_markdown(result), encoding="utf-8")
+        (staging / names[1]).write_text(json.dumps(result, indent=2, allow_nan=False) + "\n",
+                                        encoding="utf-8")
+        names += [p.name for p in write_figures(FIGURES.bench, result, staging)]
+    return [Path(out_dir) / n for n in names]

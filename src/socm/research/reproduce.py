@@ -39,18 +39,6 @@ PAPER_TESTS = (
      "novel task: Fast + Battery >3h + Aquatic", "Robot #3", "PD"),
 )
 
-FIGURES = {
-    "fig2a": "fig2a_feature_map_first_iteration.png",
-    "fig2b": "fig2b_feature_map_final.png",
-    "fig3": "fig3_quantization_error.png",
-    "fig4": "fig4_contextual_map.png",
-    "fig5": "fig5_robot_domains.png",
-    "learned": "fig6_learned_door.png",
-    "symbol_only": "fig7_symbol_only_stairs.png",
-    "novel": "fig8_novel_task.png",
-}
-
-
 @dataclass
 class Reproduction:
     """Everything the figures and reports are made from."""
@@ -62,6 +50,11 @@ class Reproduction:
     tests: list[dict]
     seeds: int = 0
     stability: dict = field(default_factory=dict)
+
+    @property
+    def captions(self) -> dict[str, str]:
+        """What each test asks (the figures' captions), by its name."""
+        return {name: caption for name, _q, caption, *_ in PAPER_TESTS}
 
     def to_json(self) -> dict:
         m = self.model
@@ -152,30 +145,6 @@ def _stability(scenario, seed_range: range, progress) -> dict:
 
 
 # -- writing -------------------------------------------------------------------------
-def _figures(result: Reproduction, out: Path) -> None:
-    from .. import plots as plotting
-
-    m = result.model
-    ids = m.scenario_.task_ids
-    figs = {
-        "fig2a": plotting.feature_map_figure(result.first_bmus, m.lattice_shape, ids,
-                                             "Fig. 2a: feature map after 1 iteration"),
-        "fig2b": plotting.feature_map_figure(m.task_bmus_, m.lattice_shape, ids,
-                                             f"Fig. 2b: feature map after {m.iterations} "
-                                             "iterations"),
-        "fig3": plotting.qe_figure(m.map_.qe_history_, m.map_.qe_interval, m.iterations),
-        "fig4": plotting.contextual_map_figure(m, title="Fig. 4: contextual map"),
-        "fig5": plotting.domains_figure(m, title="Fig. 5: nested robot domains"),
-    }
-    for (name, _q, caption, *_), test, number in zip(PAPER_TESTS, result.tests, (6, 7, 8),
-                                                     strict=True):
-        figs[name] = plotting.domains_figure(m, query_bmu=tuple(test["bmu"]),
-                                             title=f"Fig. {number}: {caption} -> "
-                                                   f"{test['robot']}")
-    for key, fig in figs.items():
-        plotting.save_figure(fig, out / FIGURES[key])
-
-
 def _share(counts: dict, key: str, total: int) -> str:
     return f"{counts.get(key, 0)}/{total}"
 
@@ -293,8 +262,10 @@ def _nearest_by_input(model: SOCM) -> str:
 
 def write_reproduction(result: Reproduction, out_dir: str | Path) -> list[Path]:
     """Write the figures and reports into ``out_dir``; all or nothing."""
+    from ..plots import FIGURES, write_figures
+
     with staged_directory(out_dir) as staging:
-        _figures(result, staging)
+        write_figures(FIGURES.reproduce, result, staging)
         (staging / "report.md").write_text(report_markdown(result), encoding="utf-8")
         report = json.dumps(result.to_json(), indent=2, allow_nan=False)
         (staging / "report.json").write_text(report + "\n", encoding="utf-8")

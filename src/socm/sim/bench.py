@@ -174,19 +174,18 @@ def _seconds(s: float) -> str:
 
 
 def write_simulate_bench(result: dict, out_dir) -> list[Path]:
-    """Write simulate.md, simulate.json, simulate_static.png and simulate_dynamic.png into
-    ``out_dir``; all or nothing. Returns the files written."""
+    """Write simulate.md, simulate.json and the plots (``socm.plots.FIGURES.simulate_bench``:
+    simulate_static.png, simulate_dynamic.png) into ``out_dir``; all or nothing. Returns
+    the files written."""
     import json
 
-    from .. import plots as plotting
     from ..io.outputs import staged_directory
+    from ..plots import FIGURES, write_figures
 
-    names = ("simulate.md", "simulate.json", "simulate_static.png", "simulate_dynamic.png")
+    names = ["simulate.md", "simulate.json"]
     with staged_directory(out_dir) as staging:
         (staging / names[0]).write_text(simulate_markdown(result), encoding="utf-8")
         (staging / names[1]).write_text(json.dumps(result, indent=1, allow_nan=False) + "\n",
                                         encoding="utf-8")
-        plotting.save_figure(plotting.gaps_figure(result["static"]), staging / names[2])
-        plotting.save_figure(plotting.completion_figure(result["dynamic"]),
-                             staging / names[3])
+        names += [p.name for p in write_figures(FIGURES.simulate_bench, result, staging)]
     return [Path(out_dir) / n for n in names]
