@@ -42,7 +42,7 @@ import warnings
 
 import numpy as np
 
-from socm.core import _kernels
+from socm.core._kernels.nearest import blas_nearest_units
 from socm.core.som import SelfOrganizingMap, sigma, tau1
 
 
@@ -55,7 +55,7 @@ def make_data(n: int, dim: int, blobs: int = 50, seed: int = 2024) -> np.ndarray
 def bmus(X: np.ndarray, W: np.ndarray) -> np.ndarray:
     """Every input's BMU as the batch map finds them (blocked BLAS products)."""
     W = np.asarray(W, dtype=np.float64).reshape(-1, X.shape[1])
-    return _kernels.blas_nearest_units(X, np.ascontiguousarray(W.T), np.einsum("ud,ud->u", W, W))
+    return blas_nearest_units(X, np.ascontiguousarray(W.T), np.einsum("ud,ud->u", W, W))
 
 
 def qe(X: np.ndarray, W: np.ndarray) -> float:

@@ -20,7 +20,7 @@ from numpy.testing import assert_allclose, assert_array_equal
 
 import socm
 from socm.cli import main
-from socm.core import _kernels
+from socm.core._kernels.keys import associative_keys, associative_top, row_table
 from socm.core.allocation import DECIMALS, RECALL_FLOOR, demand_of, rank_associative
 from socm.core.contextual import neighbourhood_recall
 from socm.core.encoding import requirement_matrix
@@ -242,22 +242,22 @@ def test_associative_keys_on_a_hand_made_query():
     dist = np.array([[0.3, 0.2, 0.1], [9.0, 9.0, 0.0]])
     # No learned task has exactly these requirements; one that had would recall
     # nothing (row 1 of a table of zeros) and rank by its own BMU's distances (unit 1).
-    none = (*_kernels.row_table(np.zeros((0, 4)), np.ones(4)), np.array([1]), 0)
-    k = _kernels.associative_keys(S, np.array([0]), recall, np.array([0]), dist, C, demand,
-                                  RECALL_FLOOR, DECIMALS, none)
+    none = (*row_table(np.zeros((0, 4)), np.ones(4)), np.array([1]), 0)
+    k = associative_keys(S, np.array([0]), recall, np.array([0]), dist, C, demand,
+                         RECALL_FLOOR, DECIMALS, none)
     # Weights are amounts: B is needed at 0.5, so a robot with B at 1 has 0.5 of it to
     # spare (0.25 at B's demand of 0.5).
     assert_allclose(k[0], [[-2 / 3, -1, 1, 0.75, 0.3],   # has A, C and the spare D
                            [-1, 0, 0.5, 0.25, 0.2],      # has A and B, not C
                            [-1 / 3, -1, 0.5, 0.25, 0.1]], atol=1e-15)
     assert rank_associative(k).tolist() == [[1, 0, 2]]
-    top = _kernels.associative_top(S, np.array([0]), recall, np.array([0]), dist, C, demand,
-                                   RECALL_FLOOR, DECIMALS, none)
+    top = associative_top(S, np.array([0]), recall, np.array([0]), dist, C, demand,
+                          RECALL_FLOOR, DECIMALS, none)
     assert top.tolist() == [1]
-    whole = (*_kernels.row_table(S.copy(), np.ones(4)), np.array([1]), 1)
+    whole = (*row_table(S.copy(), np.ones(4)), np.array([1]), 1)
     zeros = np.vstack([recall, np.zeros((1, 4))])
-    k = _kernels.associative_keys(S, np.array([0]), zeros, np.array([0]), dist, C, demand,
-                                  RECALL_FLOOR, DECIMALS, whole)
+    k = associative_keys(S, np.array([0]), zeros, np.array([0]), dist, C, demand,
+                         RECALL_FLOOR, DECIMALS, whole)
     assert_allclose(k[0][:, [1, 4]], [[0, 9.0], [0, 9.0], [0, 0.0]])  # no recall; unit 1
     assert rank_associative(k).tolist() == [[1, 0, 2]]
 

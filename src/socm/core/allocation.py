@@ -107,7 +107,7 @@ def recalled_requirements(stated: np.ndarray, shares: np.ndarray, floor: float =
     The weight is continuous in the share on purpose: a cut-off such as "most
     of the neighbourhood" flips features in and out between maps trained with
     different seeds, and with them the robot chosen. The same rule as the
-    compiled ``_kernels._recalled``.
+    compiled ``_kernels.keys._recalled``.
     """
     return np.where((stated <= 0) & (shares >= floor), shares, 0.0)
 
@@ -119,7 +119,7 @@ def demand_of(R: np.ndarray) -> np.ndarray:
 
 def rank_associative(keys: np.ndarray) -> np.ndarray:
     """Robot order per query from the associative keys (queries x robots x keys, as
-    ``_kernels.associative_keys`` computes them): smallest first, the first key
+    ``_kernels.keys.associative_keys`` computes them): smallest first, the first key
     deciding, each later one only between robots the earlier ones tie; full
     ties keep robot order."""
     return np.lexsort(keys.transpose(2, 0, 1)[::-1], axis=-1)

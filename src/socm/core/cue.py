@@ -44,7 +44,7 @@ import numpy as np
 from ._lazy import lazy_module
 from .allocation import DECIMALS, RECALL_FLOOR
 
-_kernels = lazy_module("socm.core._kernels")
+_cue_kernels = lazy_module("socm.core._kernels.cues")
 
 __all__ = ["CueModel"]
 
@@ -68,8 +68,8 @@ class CueModel:
     def posterior(self, S: np.ndarray) -> np.ndarray:
         """P(task | cue) for each cue row of ``S`` (weights; > 0 is stated), shape
         (cues, tasks)."""
-        return _kernels.cue_posteriors(np.ascontiguousarray(S, dtype=np.float64),
-                                       *self._tables())
+        return _cue_kernels.cue_posteriors(np.ascontiguousarray(S, dtype=np.float64),
+                                           *self._tables())
 
     def completion(self, S: np.ndarray, posterior: np.ndarray) -> np.ndarray:
         """The cues completed: stated weights where stated, elsewhere the expected
@@ -90,7 +90,7 @@ class CueModel:
         return np.where(S > 0, S, np.where(required > 0.5, given, 0.0))
 
     def fleet_args(self, best, cover, task_bmus, dist, C, demand) -> tuple:
-        """The arguments of ``_kernels.cue_keys``/``cue_top`` after the cues: what each
+        """The arguments of ``_kernels.cues.cue_keys``/``cue_top`` after the cues: what each
         robot achieves on each task (``best``: one of its best-coverage robots,
         ``cover``: coverage), the tasks' BMUs, the robot distances, capabilities and
         demand."""

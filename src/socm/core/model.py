@@ -69,7 +69,8 @@ from .som import ALGORITHMS, RANDOM_STATE, SelfOrganizingMap, _not_fitted, latti
 from .sparse import SparseRows, dense_row, take_rows
 from .teams import smallest_team
 
-_kernels = lazy_module("socm.core._kernels")
+_key_kernels = lazy_module("socm.core._kernels.keys")
+_cue_kernels = lazy_module("socm.core._kernels.cues")
 
 __all__ = ["SOCM"]
 
@@ -242,18 +243,18 @@ class SOCM(ParamsMixin, Persistent):
     @cached_property
     def _learned(self):
         """What the kernels need to treat a requirement list that is exactly a learned
-        task's as that task (``_kernels._source``); and the same with no tasks, for
+        task's as that task (``_kernels.keys._source``); and the same with no tasks, for
         queries that are tasks already."""
         weights = np.random.default_rng(0).random(self._requirements.shape[1]) + 1.0
         zero_row = len(self._recall) - 1
         nothing = np.zeros((0, self._requirements.shape[1]))
-        return ((*_kernels.row_table(self._requirements, weights), self.task_bmus_, zero_row),
-                (*_kernels.row_table(nothing, weights), self.task_bmus_, zero_row))
+        return ((*_key_kernels.row_table(self._requirements, weights), self.task_bmus_, zero_row),
+                (*_key_kernels.row_table(nothing, weights), self.task_bmus_, zero_row))
 
     def _learned_task(self, stated: np.ndarray) -> np.ndarray:
         """For each requirement row, the first learned task with exactly these
         requirements, or -1: such a query is that task, stated as a list."""
-        return _kernels.same_rows(np.ascontiguousarray(stated), *self._learned[0][:4])
+        return _key_kernels.same_rows(np.ascontiguousarray(stated), *self._learned[0][:4])
 
     def with_robots(self, robots) -> SOCM:
         """This fitted model with another fleet: a new model sharing the trained map.
@@ -394,7 +395,7 @@ class SOCM(ParamsMixin, Persistent):
 
     def _recall_source(self, bmu: np.ndarray, tasks: np.ndarray | None):
         """Where each query recalls from: rows of a share table, the floor, and the
-        learned-task lookup of ``_kernels._source``.
+        learned-task lookup of ``_kernels.keys._source``.
 
         A learned task or its bare symbol recalls the task's learned requirements
         (a whole task states them all, so it recalls nothing). A requirement list
@@ -407,7 +408,7 @@ class SOCM(ParamsMixin, Persistent):
         return bmu, self._recall, RECALL_FLOOR, self._learned[0]
 
     def _kernel_args(self, bmu: np.ndarray, stated: np.ndarray, tasks: np.ndarray | None):
-        """The arguments of ``_kernels.associative_keys`` and ``associative_top``."""
+        """The arguments of ``_kernels.keys.associative_keys`` and ``associative_top``."""
         at, table, floor, learned = self._recall_source(bmu, tasks)
         return (np.ascontiguousarray(stated), at, table, bmu, self._robot_distances,
                 self._capabilities, self._demand, floor, DECIMALS, learned)
@@ -417,8 +418,8 @@ class SOCM(ParamsMixin, Persistent):
         """Robot order (queries x robots) for one method."""
         if method == "domain":
             return np.argsort(self._robot_distances[bmu], axis=1, kind="stable")
-        return rank_associative(_kernels.associative_keys(*self._kernel_args(bmu, stated,
-                                                                                tasks)))
+        keys = _key_kernels.associative_keys(*self._kernel_args(bmu, stated, tasks))
+        return rank_associative(keys)
 
     def allocate(self, query=None, *, task=None, symbol=None, requires=None, cue=None,
                  method: str = "associative", policy: str = "allocate",
@@ -518,7 +519,7 @@ class SOCM(ParamsMixin, Persistent):
         """Robot order, BMU and keys of each cue row of ``S`` (:mod:`socm.core.cue`):
         the BMU is that of the task the cue most likely means. ``method="domain"``:
         the paper's rule on the cue as stated (the owner of its own BMU's domain)."""
-        keys, bmu = _kernels.cue_keys(np.ascontiguousarray(S), *self._cue_args)
+        keys, bmu = _cue_kernels.cue_keys(np.ascontiguousarray(S), *self._cue_args)
         if method == "domain":
             bmu = best_units(S, self._wT[len(self.scenario_.tasks):], self._wsq,
                              normalize=True)
@@ -576,12 +577,12 @@ class SOCM(ParamsMixin, Persistent):
                 bmu = best_units(S, self._wT[len(self.scenario_.tasks):], self._wsq,
                                  normalize=True)
                 return BatchAllocation(robot=self.domains_[bmu], bmu=bmu)
-            robot, bmu = _kernels.cue_top(S, *self._cue_args)
+            robot, bmu = _cue_kernels.cue_top(S, *self._cue_args)
             return BatchAllocation(robot=robot, bmu=bmu)
         idx, stated, bmu = self._batch(requires, task, symbol, method)
         if method == "domain":
             return BatchAllocation(robot=self.domains_[bmu], bmu=bmu)
-        robot = _kernels.associative_top(*self._kernel_args(bmu, stated, idx))
+        robot = _key_kernels.associative_top(*self._kernel_args(bmu, stated, idx))
         return BatchAllocation(robot=robot, bmu=bmu)
 
     def rank_many(self, requires=None, *, task=None, symbol=None, cue=None,

@@ -3,7 +3,7 @@
 BMUs of queries and inputs, the contextual labels (each unit's nearest task),
 the robot domains (each unit's nearest robot), ``transform`` and the
 topographic error's two best units all go through
-``_kernels.nearest_units``/``nearest_rows``/``row_scores``: scores
+``_kernels.nearest``'s ``nearest_units``/``nearest_rows``/``row_scores``: scores
 ``||w||^2 - 2 x.w`` accumulated over a row's nonzero entries, a block of rows
 at a time. Nothing holds a (units x rows x dim) array; sparse rows (the map's
 inputs) cost their nonzeros, not their width.
@@ -19,7 +19,7 @@ import numpy as np
 from ._lazy import lazy_module
 from .sparse import SparseRows, kernel_rows
 
-_kernels = lazy_module("socm.core._kernels")
+_nearest_kernels = lazy_module("socm.core._kernels.nearest")
 
 __all__ = ["best_units", "distances", "nearest_row_per_unit"]
 
@@ -30,8 +30,8 @@ _BLOCK_SCORES = 1 << 22
 def best_units(X, WT: np.ndarray, wsq: np.ndarray, normalize: bool = False, k: int = 1
                ) -> np.ndarray:
     """Flat index of each row's best-matching unit, shape (n,) (``k=2``: (n, 2), the
-    two best). See ``_kernels.nearest_units``."""
-    out = _kernels.nearest_units(*kernel_rows(X), WT, wsq, normalize, k)
+    two best). See ``_kernels.nearest.nearest_units``."""
+    out = _nearest_kernels.nearest_units(*kernel_rows(X), WT, wsq, normalize, k)
     return out[:, 0] if k == 1 else out
 
 
@@ -50,9 +50,9 @@ def distances(X, WT: np.ndarray, wsq: np.ndarray | None = None) -> np.ndarray:
     for start in range(0, n, step):
         stop = min(n, start + step)
         if wsq is None:
-            _kernels.row_sq_distances(Q, indptr, indices, WT, start, stop, out[start:stop])
+            _nearest_kernels.row_sq_distances(Q, indptr, indices, WT, start, stop, out[start:stop])
         else:
-            _kernels.row_scores(Q, indptr, indices, WT, wsq, start, stop, out[start:stop])
+            _nearest_kernels.row_scores(Q, indptr, indices, WT, wsq, start, stop, out[start:stop])
     if wsq is not None:
         out += (X.squared_norms() if isinstance(X, SparseRows)
                 else np.einsum("nd,nd->n", X, X))[:, None]
@@ -63,4 +63,4 @@ def distances(X, WT: np.ndarray, wsq: np.ndarray | None = None) -> np.ndarray:
 def nearest_row_per_unit(X, WT: np.ndarray) -> np.ndarray:
     """For every unit, the index of the nearest row of ``X`` (ties: the first row)."""
     xsq = X.squared_norms() if isinstance(X, SparseRows) else np.einsum("nd,nd->n", X, X)
-    return _kernels.nearest_rows(*kernel_rows(X), WT, xsq)
+    return _nearest_kernels.nearest_rows(*kernel_rows(X), WT, xsq)

@@ -22,7 +22,9 @@ from .nearest import best_units, distances
 from .params import MAX_ITERATIONS, MAX_SIDE, Interval, Options, ParamsMixin
 from .sparse import SparseRows, kernel_rows
 
-_kernels = lazy_module("socm.core._kernels")
+_training_kernels = lazy_module("socm.core._kernels.training")
+_batch_kernels = lazy_module("socm.core._kernels.batch")
+_nearest_kernels = lazy_module("socm.core._kernels.nearest")
 
 __all__ = [
     "NotFittedError",
@@ -300,12 +302,12 @@ class SelfOrganizingMap(ParamsMixin):
         records = set(range(interval, N, interval)) if sparse is not None and interval else set()
         start = 0
         for stop in sorted(reports | records | {N}):
-            _kernels.train_online(WT, rows, cols, X, order, start, stop, N,
-                                  float(self.sigma0), float(self.eta0), t1,
-                                  0 if sparse is not None else interval, qe)
+            _training_kernels.train_online(WT, rows, cols, X, order, start, stop, N,
+                                           float(self.sigma0), float(self.eta0), t1,
+                                           0 if sparse is not None else interval, qe)
             if sparse is not None and interval and (stop in records or stop == N):
                 bmu = best_units(sparse, WT, _squared_norms(WT))
-                qe[math.ceil(stop / interval) - 1] = _kernels.mean_distance_to(
+                qe[math.ceil(stop / interval) - 1] = _batch_kernels.mean_distance_to(
                     *kernel_rows(sparse), WT, bmu)
             if progress is not None and (stop in reports or stop == N):
                 progress(stop, N)
@@ -338,7 +340,7 @@ class SelfOrganizingMap(ParamsMixin):
             updated = den >= np.finfo(np.float64).tiny  # the others keep their weights
             for k0 in range(0, dim, step):
                 k1 = min(dim, k0 + step)
-                sums = _kernels.unit_sums(*Q, bmu, units, k0, k1)
+                sums = _batch_kernels.unit_sums(*Q, bmu, units, k0, k1)
                 num = Hc @ (Hr @ sums.reshape(rows, cols * (k1 - k0))).reshape(rows, cols,
                                                                                 k1 - k0)
                 block = _as_lattice(WT[k0:k1], rows, cols)
@@ -347,7 +349,7 @@ class SelfOrganizingMap(ParamsMixin):
             if e + 1 < N or record:
                 bmu = _batch_bmus(X, WT)
             if record:
-                qe.append(_kernels.mean_distance_to(*Q, WT, bmu))
+                qe.append(_batch_kernels.mean_distance_to(*Q, WT, bmu))
             if progress is not None:
                 progress(e + 1, N)
         return np.array(qe, dtype=np.float64)
@@ -397,8 +399,8 @@ class SelfOrganizingMap(ParamsMixin):
         WT = self._codebook_T()
         if isinstance(X, SparseRows):  # BMUs from the sparse kernel, then exact distances
             bmu = best_units(X, WT, self._squared_norms())
-            return float(_kernels.mean_distance_to(*kernel_rows(X), WT, bmu))
-        return float(_kernels.mean_quantization_error(WT, X))
+            return float(_batch_kernels.mean_distance_to(*kernel_rows(X), WT, bmu))
+        return float(_training_kernels.mean_quantization_error(WT, X))
 
     def topographic_error(self, X) -> float:
         """Share of samples whose two best units are not lattice neighbours (8-neighbourhood)."""
@@ -428,7 +430,7 @@ def _batch_bmus(X, WT: np.ndarray) -> np.ndarray:
     wsq = _squared_norms(WT)
     if isinstance(X, SparseRows):
         return best_units(X, WT, wsq)
-    return _kernels.blas_nearest_units(X, WT, wsq)
+    return _nearest_kernels.blas_nearest_units(X, WT, wsq)
 
 
 def _squared_norms(WT: np.ndarray) -> np.ndarray:

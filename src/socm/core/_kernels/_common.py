@@ -1,0 +1,141 @@
+"""What the kernel modules share: the caching ``njit``, the block size, the query-row
+readers, the BMU's tie rule (eq. 3: ties to the lowest index), and the robot
+ranking's rounding, narrowing and its last keys with their tie-breaks (section
+III, extended), written once for the associative keys (``keys``) and the cue keys
+(``cues``).
+
+The compiled code is cached on disk: only the first process pays for
+compilation (``_compiled_cache`` finds a writable place, or turns the cache
+off). ``nogil=True`` lets threads train several maps at once. numba checks a
+cached kernel against its own file only: after editing this module, delete the
+kernels' ``__pycache__/*.nbi``/``*.nbc`` files, or the other modules keep the
+old code inlined from here.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import numba
+import numpy as np
+
+from .._compiled_cache import cache_compiled_code
+
+#: numba's njit, caching compiled code where it can.
+njit = functools.partial(numba.njit, cache=cache_compiled_code())
+
+#: Rows a parallel kernel hands each thread at a time.
+_BLOCK = 1024
+
+
+@njit(nogil=True)
+def _argmin(d):
+    """Index of the smallest entry; ties go to the lowest index (eq. 3)."""
+    best = 0
+    for u in range(1, d.shape[0]):
+        if d[u] < d[best]:
+            best = u
+    return best
+
+
+# -- query rows ------------------------------------------------------------------------
+# Queries come as a dense matrix (``indptr`` empty, ``indices`` = 0..dim-1) or as CSR
+# rows (``Q`` the values as one row, ``indptr``/``indices`` their rows and columns),
+# as ``socm.core.sparse.kernel_rows`` gives them; zeros are skipped either way, so
+# both do the same arithmetic in the same order.
+
+
+@njit(nogil=True, inline="always")
+def _row(Q, indptr, indices, i):
+    """Row ``i`` of the queries as (columns, values)."""
+    if indptr.shape[0] == 0:
+        return indices, Q[i]
+    return indices[indptr[i]:indptr[i + 1]], Q[0, indptr[i]:indptr[i + 1]]
+
+
+@njit(nogil=True, inline="always")
+def _n_rows(Q, indptr):
+    return Q.shape[0] if indptr.shape[0] == 0 else indptr.shape[0] - 1
+
+
+# -- ranking robots: keys compared in order, each deciding only where the ones before tie
+#: The keys per robot, compared in this order (``socm.core.allocation``).
+N_KEYS = 5
+
+
+@njit(nogil=True)
+def _round(x, scale):
+    """``numpy.round(x, decimals)`` with ``scale = 10.0 ** decimals``: the same steps."""
+    return np.rint(x * scale) / scale
+
+
+@njit(nogil=True)
+def _keep_best(key, alive):
+    """Keep the robots whose key is the smallest among those alive; how many remain."""
+    best = np.inf
+    for r in range(key.shape[0]):
+        if alive[r] and key[r] < best:
+            best = key[r]
+    count = 0
+    for r in range(key.shape[0]):
+        alive[r] = alive[r] and key[r] == best
+        count += alive[r]
+    return count
+
+
+@njit(nogil=True, inline="always")
+def _spare_key(S, i, rec, C, demand, weighted, r, scale):
+    """Keys 2 and 3: robot ``r``'s capability beyond what is stated and recalled (all of
+    a feature neither states nor recalls, what exceeds a stated need), each feature
+    counted once (2) or at the tasks' demand for it (3)."""
+    c = 0.0
+    for f in range(C.shape[1]):
+        if S[i, f] > 0:
+            extra = max(C[r, f] - S[i, f], 0.0)
+        elif rec[f] > 0:
+            extra = 0.0
+        else:
+            extra = C[r, f]
+        c += extra * demand[f] if weighted else extra
+    return _round(c, scale)
+
+
+# Keys 0 and 1 are each method's own coverage (``keys``, ``cues``); keys 2-4 and their
+# tie-breaks are the same for both, written here once: the capability a robot has
+# beyond the query ``X[j]`` and what it recalls (``rec``), plain and at the tasks'
+# demand, then the map distance from unit ``b``. The full keys and the first robot
+# use the same helpers, so they agree to the bit. (Arrays, not a callback over a
+# tuple of them: numba counts references to each array a tuple hands out, which
+# made a batch two to three times slower.)
+@njit(nogil=True, inline="always")
+def _last_keys(X, j, rec, C, demand, dist, b, scale, out, i, r):
+    """Robot ``r``'s keys 2-4 into ``out[i, r, 2:]``."""
+    out[i, r, 2] = _spare_key(X, j, rec, C, demand, False, r, scale)
+    out[i, r, 3] = _spare_key(X, j, rec, C, demand, True, r, scale)
+    out[i, r, 4] = dist[b, r]
+
+
+@njit(nogil=True, inline="always")
+def _break_ties(X, j, rec, C, demand, dist, b, scale, key, alive):
+    """Narrow the robots keys 0 and 1 leave tied (``alive``) by keys 2-4, each key
+    computed only for the robots the keys before it leave tied."""
+    for r in range(key.shape[0]):
+        if alive[r]:
+            key[r] = _spare_key(X, j, rec, C, demand, False, r, scale)
+    if _keep_best(key, alive) > 1:
+        for r in range(key.shape[0]):
+            if alive[r]:
+                key[r] = _spare_key(X, j, rec, C, demand, True, r, scale)
+        if _keep_best(key, alive) > 1:
+            for r in range(key.shape[0]):
+                key[r] = dist[b, r]
+            _keep_best(key, alive)
+
+
+@njit(nogil=True, inline="always")
+def _first_alive(alive):
+    """The lowest robot index still tied: full ties go to it (the first of ``lexsort``)."""
+    for r in range(alive.shape[0]):
+        if alive[r]:
+            return r
+    return -1  # no key compared equal to itself (NaN)
