@@ -95,18 +95,28 @@ def test_no_import_cycle_anywhere(graph):
     assert _cycles(graph) == [["socm.core.names", "socm.core.query"]]
 
 
+def _loaded(code: str, modules: tuple[str, ...]) -> list[str]:
+    """Which of ``modules`` a fresh interpreter holds after running ``code``."""
+    code += f"; import sys; print(' '.join(m for m in {modules!r} if m in sys.modules))"
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          check=True)
+    return done.stdout.split()
+
+
 def test_import_socm_loads_the_core_only():
-    code = (f"import sys, socm; heavy = {HEAVY!r}; "
-            "print(' '.join(m for m in heavy if m in sys.modules))")
-    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                          check=True)
-    assert done.stdout.strip() == ""
+    assert _loaded("import socm", HEAVY) == []
     # ... and they do load when a feature needs them: numba with the first map.
-    code = ("import sys, socm; socm.SOCM(iterations=5).fit('paper'); "
-            "print('numba' in sys.modules, 'matplotlib' in sys.modules)")
-    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                          check=True)
-    assert done.stdout.split() == ["True", "False"]
+    assert _loaded("import socm; socm.SOCM(iterations=5).fit('paper')",
+                   ("numba", "matplotlib")) == ["numba"]
+
+
+def test_the_service_s_store_imports_without_the_http_stack():
+    """A transport of its own (MQTT) can use the store, its settings and tables alone."""
+    http = ("fastapi", "starlette", "uvicorn")
+    light = "import socm.service, socm.service.store, socm.service.settings, socm.service.db"
+    assert _loaded(light, http) == []
+    # The check can fail: the app (asked for by name) brings FastAPI in.
+    assert _loaded(light + "; socm.service.create_app", http) == ["fastapi", "starlette"]
 
 
 def test_old_module_names_still_work_and_say_where_they_moved():

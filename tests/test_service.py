@@ -1,5 +1,5 @@
 """The fleet service over HTTP, in process: tokens and roles, the paper's tasks, errors
-as data, the event log, model uploads, restarts, the schema of the database."""
+as data, the event log, model uploads, restarts, the schema of the database, settings."""
 
 from __future__ import annotations
 
@@ -501,3 +501,53 @@ def test_the_requests_migration_keeps_the_request_ids_already_logged(tmp_path):
         assert conn.execute(sa.select(tables.requests)).all() == [
             (tables.request_key("r-1"), "task-1")]
     engine.dispose()
+
+
+# -- settings ------------------------------------------------------------------------------
+def test_a_process_started_by_hand_is_configured_by_socm_variables(tmp_path, model_files,
+                                                                    monkeypatch, capsys):
+    from socm.service.run import app_from_env
+
+    monkeypatch.setenv("SOCM_DB", f"sqlite:///{tmp_path / 'fleet.db'}")
+    monkeypatch.setenv("SOCM_MODEL", str(model_files["paper"]))
+    monkeypatch.setenv("SOCM_HEARTBEAT_TIMEOUT", "12.5")
+    app = app_from_env()  # a new database: seeded with SOCM_MODEL, its admin token said
+    token = capsys.readouterr().out.split()[-1]
+    with TestClient(app) as http:
+        robots = http.get("/robots", headers={"Authorization": f"Bearer {token}"}).json()
+    assert [r["name"] for r in robots] == list(PAPER_ROBOTS)
+    assert app.state.store.heartbeat_timeout == 12.5
+    app.state.store.close()
+
+
+@pytest.mark.parametrize(("env", "loc", "code"), [
+    ({}, "SOCM_DB", "missing_field"),
+    ({"SOCM_DB": "sqlite:///x.db", "SOCM_PORT": "http"}, "SOCM_PORT", "wrong_type"),
+    ({"SOCM_DB": "sqlite:///x.db", "SOCM_HEARTBEAT_TIMEOUT": "0"}, "SOCM_HEARTBEAT_TIMEOUT",
+     "out_of_range"),
+])
+def test_a_missing_or_bad_setting_is_one_error_naming_its_variable(env, loc, code,
+                                                                   monkeypatch):
+    from socm.service.settings import Settings
+
+    monkeypatch.delenv("SOCM_DB", raising=False)
+    for name, value in env.items():
+        monkeypatch.setenv(name, value)
+    with pytest.raises(socm.InputError) as info:
+        Settings.load()
+    assert (info.value.code, info.value.loc) == (code, (loc,))
+
+
+def test_settings_pass_to_a_worker_through_the_environment_whole(tmp_path, monkeypatch):
+    from socm.service.settings import Settings
+
+    given = Settings.load(db="sqlite:///x.db", model=tmp_path / "m.npz", port=9000,
+                          heartbeat_timeout=2.5, workers=3)
+    for name, value in given.environ().items():
+        monkeypatch.setenv(name, value)
+    assert Settings.load() == given
+    # the options win over the variables; a setting given neither has its default
+    assert Settings.load(db="sqlite:///y.db", port=9001).model_dump() == {
+        **given.model_dump(), "db": "sqlite:///y.db", "port": 9001}
+    monkeypatch.delenv("SOCM_WORKERS")
+    assert Settings.load().workers == 1

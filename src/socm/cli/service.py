@@ -7,7 +7,9 @@ the research commands stay light).
 
 from __future__ import annotations
 
+import importlib
 from pathlib import Path
+from types import ModuleType
 from typing import Annotated
 
 import typer
@@ -49,25 +51,22 @@ app.add_typer(task_app, name="task")
 app.add_typer(robot_app, name="robot")
 
 
-def _service():
-    """The service package, or one clear error when its extra is not installed."""
+def _extra(module: str) -> ModuleType:
+    """``module``, or one clear error when the service's extra is not installed."""
     try:
-        from .. import service
+        return importlib.import_module(module)
     except ImportError as exc:
         raise InputError(f"the fleet service needs its extra: pip install 'socm[service]' "
                          f"({exc.name} is missing)", code="invalid_input") from None
-    return service
 
 
 def _client(url: str, token: str | None):
-    _service()
-    from ..client import FleetClient
-
-    return FleetClient(url, token)
+    return _extra("socm.client").FleetClient(url, token)
 
 
 @app.command("serve")
 def serve_cmd(
+    ctx: typer.Context,
     model: Annotated[Path, typer.Argument(help="Model file (.npz) to allocate with; its "
                                                "robots are the initial fleet, offline until "
                                                "they report.")],
@@ -82,8 +81,9 @@ def serve_cmd(
     from ..io import load_model
 
     load_model(model)  # one clear error for a bad file, before any database is touched
-    _service().run.serve(model, db, host, port, heartbeat_timeout, workers,
-                         say=lambda line: out.print(line))
+    # the options are the settings' fields, by name (a setting with no option: SOCM_*)
+    settings = _extra("socm.service.settings").Settings.load(**ctx.params)
+    _extra("socm.service.run").serve(settings, say=lambda line: out.print(line))
 
 
 @token_app.command("create")
@@ -99,7 +99,7 @@ def token_create_cmd(
     if (robot is None) == (role.value == "robot"):
         raise InputError("--robot goes with --role robot, and only with it",
                          ("--robot",), code="invalid_input")
-    store = _service().store.FleetStore(db)
+    store = _extra("socm.service.store").FleetStore(db)
     try:
         out.print(store.create_token(role.value, robot, name))
     finally:

@@ -30,6 +30,7 @@ from starlette.routing import Match
 
 from .. import __version__
 from ..core.errors import InputError
+from .errors import from_pydantic
 from .routers import caller, events, model, robots, tasks
 from .schemas import ErrorOut
 from .store import FleetStore
@@ -46,13 +47,6 @@ PAGE_HEADERS = {"Content-Security-Policy": "default-src 'self'; img-src 'self' d
                 "Cache-Control": "no-cache"}
 STATUS = {"not_found": 404, "conflict": 409, "unauthorized": 401, "forbidden": 403,
           "too_large": 413, "unavailable": 503, "method_not_allowed": 405}
-# pydantic's error types -> the core's codes
-_PYDANTIC = {"missing": "missing_field", "extra_forbidden": "unknown_field",
-             "json_invalid": "malformed_request", "literal_error": "invalid_choice",
-             "enum": "invalid_choice", "too_long": "too_large", "too_short": "empty",
-             "greater_than_equal": "out_of_range", "less_than_equal": "out_of_range",
-             "finite_number": "out_of_range", "string_too_long": "invalid_name",
-             "string_too_short": "invalid_name"}
 
 
 def create_app(store: FleetStore, sweep_every: float | None = None) -> FastAPI:
@@ -182,11 +176,8 @@ async def _validation_error(request: Request, exc: RequestValidationError) -> JS
     # drop pydantic's names of union branches ("list[constrained-str]") from the place
     loc = [p for p in first.get("loc", ()) if isinstance(p, int) or (
         isinstance(p, str) and not ("[" in p or p.startswith("function-")))]
-    code = _PYDANTIC.get(first.get("type", ""), "wrong_type")
-    message = first.get("msg", "invalid request")
     # a field's bound (a list too long) is bad input, 422; 413 is for the body's bytes
-    return error_response(InputError(message[:1].lower() + message[1:], loc, code=code),
-                          status=422)
+    return error_response(from_pydantic(first, loc), status=422)
 
 
 async def _http_error(request: Request, exc: HTTPException) -> JSONResponse:

@@ -1,27 +1,34 @@
-"""Starting the service: open the database, then uvicorn with one or more workers."""
+"""Starting the service: open the database, then uvicorn with one or more workers.
+
+Each worker process reads its :class:`~socm.service.settings.Settings` from the
+``SOCM_*`` environment, which :func:`serve` fills from its own; a process started
+by hand is configured the same way::
+
+    SOCM_DB=sqlite:///fleet.db uvicorn --factory socm.service.run:app_from_env
+"""
 
 from __future__ import annotations
 
 import hashlib
-import json
 import os
 from collections.abc import Callable
-from pathlib import Path
+from typing import Any
 
-from ..core.errors import InputError
+import uvicorn
+from fastapi import FastAPI
+
 from .app import create_app
+from .settings import Settings
 from .store import FleetStore
 
 __all__ = ["app_from_env", "open_store", "serve"]
 
-_ENV = "SOCM_SERVE_CONFIG"
 
-
-def open_store(db: str, model_file: Path | None, heartbeat_timeout: float,
-               say: Callable[[str], None] = print) -> FleetStore:
-    """The store at ``db``, migrated and loaded; seeded with ``model_file`` when new.
-    Says (once) the admin token of a new database, and which model is served."""
-    store = FleetStore(db, heartbeat_timeout)
+def open_store(settings: Settings, say: Callable[[str], None] = print) -> FleetStore:
+    """The store at ``settings.db``, migrated and loaded; seeded with ``settings.model``
+    when new. Says (once) the admin token of a new database, and which model is served."""
+    store = FleetStore(settings.db, settings.heartbeat_timeout)
+    model_file = settings.model
     data = model_file.read_bytes() if model_file is not None else None
     token = store.open(data, label=model_file.name if model_file else "")
     if data is not None and store.model_sha256() != hashlib.sha256(data).hexdigest():
@@ -33,30 +40,29 @@ def open_store(db: str, model_file: Path | None, heartbeat_timeout: float,
     return store
 
 
-def serve(model_file: Path, db: str, host: str, port: int, heartbeat_timeout: float,
-          workers: int, say: Callable[[str], None] = print) -> None:
-    import uvicorn
-
-    store = open_store(db, model_file, heartbeat_timeout, say)
-    options = {"host": host, "port": port, "log_level": "info", "access_log": False,
-               "timeout_graceful_shutdown": 3}
-    say(f"socm: serving {db} on http://{host}:{port} (docs at /docs)")
-    if workers == 1:
+def serve(settings: Settings, say: Callable[[str], None] = print) -> None:
+    """Serve as ``settings`` say: in this process, or in ``settings.workers`` worker
+    processes that read them from the environment."""
+    store = open_store(settings, say)
+    host, port = settings.host, settings.port
+    say(f"socm: serving {settings.db} on http://{host}:{port} (docs at /docs)")
+    options: dict[str, Any] = {"host": host, "port": port, "log_level": "info",
+                               "access_log": False, "timeout_graceful_shutdown": 3}
+    if settings.workers == 1:
         uvicorn.run(create_app(store), **options)
         store.close()
         return
-    store.close()  # each worker opens its own (the database is migrated and seeded)
-    os.environ[_ENV] = json.dumps({"db": db, "heartbeat_timeout": heartbeat_timeout})
-    uvicorn.run("socm.service.run:app_from_env", factory=True, workers=workers, **options)
+    store.close()  # each worker opens its own, migrated and seeded: no model file to read
+    for name, value in settings.model_copy(update={"model": None}).environ().items():
+        if value is None:
+            os.environ.pop(name, None)
+        else:
+            os.environ[name] = value
+    uvicorn.run("socm.service.run:app_from_env", factory=True, workers=settings.workers,
+                **options)
 
 
-def app_from_env():
-    """The app of one worker process of ``socm serve --workers N``."""
-    try:
-        config = json.loads(os.environ[_ENV])
-    except (KeyError, ValueError):
-        raise InputError(f"{_ENV} is not set: start workers with socm serve --workers N",
-                         code="missing_field") from None
-    store = FleetStore(config["db"], config["heartbeat_timeout"])
-    store.open()
-    return create_app(store)
+def app_from_env() -> FastAPI:
+    """The app of a process configured by ``SOCM_*`` variables: a worker of ``socm serve
+    --workers N``, or one started by hand."""
+    return create_app(open_store(Settings.load()))

@@ -1,0 +1,57 @@
+"""What the service is configured with: one :class:`Settings`, filled by ``socm serve``'s
+options or read from ``SOCM_*`` environment variables (a worker of ``socm serve
+--workers N``, or a process started by hand).
+
+A field ``name`` is read from ``SOCM_NAME``; a new setting is one line here.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+from pydantic import Field, ValidationError
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+from .errors import from_pydantic
+
+__all__ = ["PREFIX", "Settings"]
+
+PREFIX = "SOCM_"
+
+
+class Settings(BaseSettings):
+    """The settings of one service process."""
+
+    model_config = SettingsConfigDict(env_prefix=PREFIX, frozen=True)
+
+    db: str = Field(description="database URL: sqlite:///PATH or "
+                                "postgresql+psycopg://USER@HOST/DB")
+    model: Path | None = Field(None, description="model file (.npz) a new database is "
+                                                 "seeded with")
+    host: str = Field("127.0.0.1", description="address to listen on")
+    port: int = Field(8750, ge=1, le=65535, description="port to listen on")
+    heartbeat_timeout: float = Field(30.0, ge=0.1, description="seconds without a report "
+                                                               "after which a robot is stale")
+    workers: int = Field(1, ge=1, le=64, description="service processes")
+
+    @classmethod
+    def load(cls, **given: Any) -> Settings:
+        """Settings from ``given`` (the command line's options) and, for the rest, the
+        ``SOCM_*`` environment: one :class:`~socm.core.errors.InputError`, naming the
+        variable, when a setting is missing or invalid."""
+        try:
+            return cls(**given)
+        except ValidationError as exc:
+            first = exc.errors(include_url=False)[0]
+            name = str(first["loc"][0])
+            raise from_pydantic(first, (PREFIX + name.upper(),),
+                                cls.model_fields[name].description or "") from None
+
+    def environ(self) -> dict[str, str | None]:
+        """These settings as the ``SOCM_*`` variables :meth:`load` reads (``None``: unset,
+        the default); a value that is not text as JSON, as pydantic-settings reads it."""
+        return {PREFIX + name.upper(): value if value is None or isinstance(value, str)
+                else json.dumps(value)
+                for name, value in self.model_dump(mode="json").items()}

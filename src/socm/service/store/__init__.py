@@ -1,0 +1,302 @@
+"""The fleet in a database: commands committed as events, read back by every process.
+
+Each service process holds a :class:`~socm.fleet.Fleet` in memory and the
+database holds its event log. Before every request a process applies the
+events other processes committed since it last looked (``seq`` above its
+own). A write runs under one lock for the whole database, held to its
+commit: ``BEGIN IMMEDIATE`` on SQLite, a transaction-level advisory lock
+(``pg_advisory_xact_lock``) on PostgreSQL. So writes are serial across all
+processes, each decides on the fleet as every earlier write left it, and no
+robot is ever dispatched to two open tasks nor a task twice. Events get their
+``seq`` in commit order, so a reader that resumes after the last ``seq`` it
+saw misses nothing.
+
+A response is sent only after its events are committed. If a command fails
+after it changed the fleet in memory (a database error at commit), the
+process rebuilds the fleet from the log before anything else reads it.
+
+:class:`FleetStore` composes the parts, a module each: :mod:`.events` (the
+log), :mod:`.models` (model files), :mod:`.tokens`, :mod:`.telemetry`
+(heartbeats), :mod:`.locking` (the locks) and :mod:`.dialect` (what differs
+between SQLite and PostgreSQL, chosen once from the URL).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import threading
+import time
+from collections.abc import Callable, Iterator
+from typing import Any, TypeVar
+
+import sqlalchemy as sa
+
+from ...core.allocation import Allocator
+from ...core.errors import InputError
+from ...fleet import Event, Fleet, TaskState
+from ...io.modelfile import read_model_bytes
+from .. import db
+from ..auth import Principal
+from ..migrations import upgrade
+from . import models
+from .dialect import dialect_for
+from .events import EventLog
+from .locking import Guard, Unavailable, WriteLock
+from .telemetry import Heartbeats
+from .tokens import Tokens
+
+__all__ = ["FleetStore", "Unavailable"]
+
+T = TypeVar("T")
+#: Ended tasks a process holds in memory, the latest ended; older ones are read back
+#: from their events when asked for by id (lists show the open and these).
+KEEP_FINISHED = 1_000
+_NOT_OPEN = "the store is not open (FleetStore.open loads the fleet)"
+
+
+class FleetStore:
+    """A fleet whose every change is committed to ``url`` before it is acknowledged."""
+
+    def __init__(self, url: str, heartbeat_timeout: float = 30.0,
+                 clock: Callable[[], float] = time.time):
+        self.url = url
+        self.heartbeat_timeout = heartbeat_timeout
+        self.clock = clock
+        self.dialect = dialect_for(url)
+        self.write_engine, self.read_engine = self.dialect.engines()
+        self._fleet: Fleet | None = None  # loaded by open
+        self.model_id: int | None = None  # of the model the fleet allocates with
+        self.committed = 0  # writes with events this process committed (the streams watch)
+        self.log = EventLog(self.dialect)
+        self.tokens = Tokens()
+        self.heartbeats = Heartbeats(self.dialect)
+        self._lock = WriteLock(self.write_engine, self.dialect)
+        mutex = threading.RLock()
+        self._exclusive = Guard(mutex)  # one fleet operation at a time in this process
+        self._concurrent = Guard()  # beside them: reads of what the fleet does not hold
+        self._runner = self.dialect.runner()
+
+    @property
+    def fleet(self) -> Fleet:
+        """The fleet in memory, as this process last read or changed it."""
+        if self._fleet is None:
+            raise RuntimeError(_NOT_OPEN)
+        return self._fleet
+
+    # -- opening ---------------------------------------------------------------------------
+    def open(self, model_bytes: bytes | None = None, label: str = "") -> str | None:
+        """Migrate the database, seed it on first use with the model file ``model_bytes``
+        (its robots join ``offline`` until they report), and load the fleet. Returns a
+        new admin token when the database had none (to be shown once), else ``None``."""
+        with self._exclusive, self._lock.transaction() as conn:
+            upgrade(conn)
+            if _empty(conn, db.models):
+                if model_bytes is None:
+                    raise InputError("a new database needs a model file to serve",
+                                     ("MODEL",), code="missing_field")
+                self._seed(conn, model_bytes, label)
+            token = None
+            if _empty(conn, db.tokens):
+                token = self.tokens.insert(conn, "admin", None, "admin", self.clock())
+        self._rebuild(grace=True)
+        return token
+
+    def _seed(self, conn: sa.Connection, data: bytes, label: str) -> None:
+        model = read_model_bytes(data, label or "the model")
+        now = self.clock()
+        model_id = models.insert(conn, data, label, now)
+        fleet = Fleet(model, self.heartbeat_timeout)
+        new = fleet.switch_model(model, now, label or "initial model", model_id=model_id)
+        for robot in model.scenario_.robots:
+            new += fleet.register_robot(robot.name, robot.capabilities, now, status="offline")
+        self.log.append(conn, new, self.log.last_seq(conn))
+
+    def model_sha256(self) -> str:
+        """The SHA-256 of the model file served now."""
+        if self.model_id is None:
+            raise RuntimeError(_NOT_OPEN)
+        with self._reading() as conn:
+            return models.sha256(conn, self.model_id)
+
+    async def run(self, method: Callable[..., T], *args: Any, **kwargs: Any) -> T:
+        """``method(*args, **kwargs)`` for async code, where the dialect runs the store's
+        calls (at once on SQLite, in the store's thread on PostgreSQL)."""
+        return await self._runner(method, *args, **kwargs)
+
+    def close(self) -> None:
+        self._runner.close()
+        if self._fleet is not None:
+            self.flush_heartbeats()
+        self.write_engine.dispose()
+        self.read_engine.dispose()
+
+    # -- reading and writing ---------------------------------------------------------------
+    def read(self, view: Callable[[Fleet, float], T]) -> T:
+        """``view(fleet, now)`` on the fleet as the database has it now."""
+        with self._exclusive:
+            with self.read_engine.connect() as conn:
+                self._catch_up(conn)
+            return view(self.fleet, self.clock())
+
+    def write(self, command: Callable[[Fleet, float], tuple[T, list[Event]]],
+              beat: str | None = None) -> T:
+        """Run ``command(fleet, now)`` -> ``(result, events)`` under the database's write
+        lock and commit its events (and ``beat``'s heartbeat) before returning."""
+        with self._exclusive:
+            fleet = self.fleet
+            applied = fleet.applied
+            try:
+                with self._lock.transaction() as conn:
+                    self._catch_up(conn)
+                    applied = fleet.applied
+                    result, new = command(fleet, self.clock())
+                    fleet.seq = self.log.append(conn, new, fleet.seq)
+                    if beat is not None and beat in fleet.robots:
+                        self.heartbeats.write(conn, {beat: fleet.robots[beat].last_report})
+                if new:
+                    self.committed += 1  # this process's followers look at once
+                return result
+            except BaseException:
+                if fleet.applied != applied:  # changed in memory, not committed
+                    self._rebuild()
+                raise
+
+    def report(self, name: str, **state: Any) -> dict:
+        """A robot's report (:meth:`Fleet.report`), answered with the robot. One that
+        changes nothing is a bare heartbeat: kept in memory and written with the
+        others by :meth:`flush_heartbeats` (the sweeper does, every period), so a
+        fleet's once-a-second reports do not each take the database's write lock.
+        One that changes anything is committed, events and heartbeat, before the
+        answer."""
+        with self._exclusive:
+            with self.read_engine.connect() as conn:
+                self._catch_up(conn)
+            fleet = self.fleet
+            if not fleet.report_changes(name, **state):
+                now = self.clock()
+                robot = fleet.robots[name]
+                self.heartbeats.beat(name, robot, now)
+                return robot.to_dict(now, fleet.heartbeat_timeout)
+
+            def command(fleet: Fleet, now: float) -> tuple[dict, list[Event]]:
+                events = fleet.report(name, now, **state)
+                return fleet.robot(name).to_dict(now, fleet.heartbeat_timeout), events
+
+            return self.write(command, beat=name)
+
+    def flush_heartbeats(self) -> None:
+        """Write the heartbeats :meth:`report` kept in memory."""
+        with self._exclusive:
+            self.heartbeats.flush(self._lock.transaction)
+
+    def sweep(self) -> list[Event]:
+        """Robots silent too long go offline, due tasks go out: :meth:`Fleet.sweep`,
+        after reading every robot's last heartbeat (another process may have had it)."""
+        def command(fleet: Fleet, now: float) -> tuple[list[Event], list[Event]]:
+            events = fleet.sweep(now)
+            return events, events
+
+        with self._exclusive:
+            self.flush_heartbeats()
+            with self.read_engine.connect() as conn:
+                self.heartbeats.refresh(conn, self.fleet.robots)
+            return self.write(command)
+
+    def checkpoint(self) -> None:
+        """Copy the database's write-ahead log into its files (SQLite's; PostgreSQL
+        does its own). Under the fleet's lock, so no commit lands between the copy and
+        the next write, which then starts the log over: at hundreds of commits a second
+        a checkpoint beside the writes never catches up, and the log (and every read,
+        which searches it) grows without end. The bulk is copied first, beside the
+        writes; the lock is held only to copy the few pages committed meanwhile."""
+        with self._concurrent:
+            self.dialect.checkpoint(self.read_engine)
+        with self._exclusive:
+            self.dialect.checkpoint(self.read_engine)
+
+    def events_after(self, seq: int, limit: int = 500, task: str | None = None) -> list[dict]:
+        """Stored events with ``seq`` above ``seq`` (of one ``task``), oldest first (no
+        lock: commits are serial, so a later read never finds an earlier ``seq``)."""
+        with self._reading() as conn:
+            return [e.to_dict() for e in self.log.read(conn, seq, task, limit)]
+
+    # -- models and tokens -----------------------------------------------------------------
+    def switch_model(self, data: bytes, label: str, model: Allocator | None = None) -> dict:
+        """Store the model file ``data`` and allocate with it from now on; ``model`` is
+        ``data`` read and validated (:func:`~socm.io.modelfile.read_model_bytes`), read
+        here when not given."""
+        if model is None:
+            model = read_model_bytes(data, label or "the uploaded model")
+
+        def command(fleet: Fleet, now: float) -> tuple[dict, list[Event]]:
+            # the row is written in this transaction: no event names a model not stored
+            model_id = models.insert(self._lock.conn, data, label, now)
+            events = fleet.switch_model(model, now, label or "model uploaded", model_id)
+            self.model_id = model_id
+            return {"model_id": model_id}, events
+
+        return self.write(command)
+
+    def known_principal(self, token: str | None) -> Principal | None:
+        """Who holds ``token``, among the tokens already read (``None``: look further)."""
+        return self.tokens.known(token)
+
+    def principal(self, token: str | None) -> Principal:
+        """Who holds ``token``; unknown tokens are looked up once more in the database
+        (``socm token create`` may have just made one)."""
+        return self.tokens.principal(token, self._reading)
+
+    def create_token(self, role: str, robot: str | None = None, name: str = "") -> str:
+        with self._exclusive, self._lock.transaction() as conn:
+            upgrade(conn)
+            return self.tokens.insert(conn, role, robot, name or (robot or role), self.clock())
+
+    # -- inside ----------------------------------------------------------------------------
+    @contextlib.contextmanager
+    def _reading(self) -> Iterator[sa.Connection]:
+        """A read connection, beside the fleet's operations."""
+        with self._concurrent, self.read_engine.connect() as conn:
+            yield conn
+
+    def _catch_up(self, conn: sa.Connection) -> None:
+        """Apply the events other processes committed since this one last looked."""
+        fleet = self.fleet
+        if not self.log.newer_than(conn, fleet.seq):
+            return
+        for event in self.log.read(conn, fleet.seq):
+            model_id = event.data.get("model_id") if event.type == "model_changed" else None
+            if model_id is not None and model_id != self.model_id:
+                fleet.use_model(models.load(conn, model_id))
+                self.model_id = model_id
+            fleet.apply(event)
+
+    def _rebuild(self, grace: bool = False) -> None:
+        """The fleet from the whole log (on opening, and after a failed write). With
+        ``grace``, every robot not offline has a full heartbeat timeout to report again."""
+        with self.read_engine.connect() as conn:
+            self.model_id = self.log.last_model_id(conn)
+            fleet = Fleet(models.load(conn, self.model_id), self.heartbeat_timeout,
+                          keep_finished=KEEP_FINISHED, load_task=self._stored_task,
+                          find_request=self._stored_request)
+            self.log.replay(conn, fleet)
+            self.heartbeats.refresh(conn, fleet.robots)
+        self._fleet = fleet
+        if grace:
+            now = self.clock()
+            for robot in fleet.robots.values():
+                if robot.status != "offline":
+                    robot.last_report = max(robot.last_report, now)
+
+    def _stored_task(self, task_id: str) -> TaskState:
+        """A task the fleet no longer holds, from its events (by the index on ``task``)."""
+        with self.read_engine.connect() as conn:
+            return TaskState.replayed(self.log.read(conn, task=task_id))
+
+    def _stored_request(self, request_id: str) -> str | None:
+        """The task a ``request_id`` made, for a task the fleet no longer holds. A
+        submit asks, in its write transaction: the table is current."""
+        return self.log.request_task(self._lock.conn, request_id)
+
+
+def _empty(conn: sa.Connection, table: sa.Table) -> bool:
+    return conn.execute(sa.select(sa.func.count()).select_from(table)).scalar() == 0

@@ -1,0 +1,235 @@
+"""What differs between the databases the store runs on: one :class:`Dialect` per backend.
+
+:func:`dialect_for` picks :class:`SQLite` or :class:`PostgreSQL` once, from the
+URL; the rest of the store asks it and never the backend's name. A dialect
+makes the engines, takes the database-wide write lock, builds the upsert,
+holds the driver-level fast paths of the hot path, checkpoints, and says
+where the store's calls run for async code (:class:`Inline`, :class:`OneThread`).
+"""
+
+from __future__ import annotations
+
+import abc
+import asyncio
+import concurrent.futures
+import functools
+from collections.abc import Callable, Sequence
+from typing import Any, TypeVar
+
+import sqlalchemy as sa
+from sqlalchemy.dialects import postgresql, sqlite
+
+from ...core.errors import InputError
+from .. import db
+
+__all__ = ["Dialect", "Inline", "OneThread", "PostgreSQL", "Runner", "SQLite", "dialect_for"]
+
+T = TypeVar("T")
+
+
+def dialect_for(url: str) -> Dialect:
+    """The dialect of the database at ``url`` (an :class:`InputError` for a URL that is
+    not one, or names a database the store does not run on)."""
+    try:
+        parsed = sa.engine.make_url(url)
+    except sa.exc.ArgumentError:
+        raise InputError(f"not a database URL: {url!r} (e.g. sqlite:///socm-fleet.db or "
+                         "postgresql+psycopg://user@host/db)", ("--db",),
+                         code="invalid_input") from None
+    backend = parsed.get_backend_name()
+    for dialect in (SQLite, PostgreSQL):
+        if dialect.backend == backend:
+            return dialect(parsed)
+    raise InputError(f"database {backend!r} is not supported: use sqlite:///PATH or "
+                     "postgresql+psycopg://...", ("--db",), code="invalid_choice")
+
+
+class Runner(abc.ABC):
+    """Where the store's blocking calls run when async code makes them."""
+
+    @abc.abstractmethod
+    async def __call__(self, method: Callable[..., T], *args: Any, **kwargs: Any) -> T:
+        """``method(*args, **kwargs)``."""
+
+    @abc.abstractmethod
+    def close(self) -> None:
+        """Wait for the calls under way, and run no more."""
+
+
+class Inline(Runner):
+    """At once, on the event loop."""
+
+    async def __call__(self, method: Callable[..., T], *args: Any, **kwargs: Any) -> T:
+        return method(*args, **kwargs)
+
+    def close(self) -> None:
+        """Nothing runs apart."""
+
+
+class OneThread(Runner):
+    """In one thread of the store's (its work is serial under the fleet's mutex anyway)."""
+
+    def __init__(self) -> None:
+        self._pool = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="socm-store")
+
+    async def __call__(self, method: Callable[..., T], *args: Any, **kwargs: Any) -> T:
+        call = functools.partial(method, *args, **kwargs)
+        return await asyncio.get_running_loop().run_in_executor(self._pool, call)
+
+    def close(self) -> None:
+        self._pool.shutdown(wait=True)
+
+
+class Dialect(abc.ABC):
+    """A backend: everything the store does differently on it."""
+
+    #: The backend's name in SQLAlchemy URLs.
+    backend: str
+
+    def __init__(self, url: sa.URL):
+        self.url = url
+
+    @abc.abstractmethod
+    def engines(self) -> tuple[sa.Engine, sa.Engine]:
+        """Engines for the URL: one for writes, one for reads."""
+
+    @abc.abstractmethod
+    def runner(self) -> Runner:
+        """Where the store's calls run for async code."""
+
+    @abc.abstractmethod
+    def lock(self, conn: sa.Connection) -> None:
+        """Take the database-wide write lock, held to the commit, in the transaction
+        ``conn`` has just begun: every process's writes are serial."""
+
+    @abc.abstractmethod
+    def insert(self, table: sa.Table) -> sqlite.Insert | postgresql.Insert:
+        """The backend's INSERT into ``table``, which takes ON CONFLICT."""
+
+    def upsert(self, table: sa.Table, columns: Sequence[str]) -> sa.Insert:
+        """Insert rows into ``table``, a row whose key is taken updating its ``columns``."""
+        insert = self.insert(table)
+        return insert.on_conflict_do_update(index_elements=list(table.primary_key.columns),
+                                            set_={c: insert.excluded[c] for c in columns})
+
+    @abc.abstractmethod
+    def newer_than(self, conn: sa.Connection, seq: int) -> bool:
+        """May the event log hold events after ``seq``? Asked before every request."""
+
+    @abc.abstractmethod
+    def request_task(self, conn: sa.Connection, key: str) -> str | None:
+        """The task of the request keyed ``key`` (:func:`~socm.service.db.request_key`)."""
+
+    @abc.abstractmethod
+    def checkpoint(self, engine: sa.Engine) -> None:
+        """Copy what the database logged ahead into its files, without blocking writers."""
+
+
+class SQLite(Dialect):
+    """SQLite, in WAL mode. Its calls take tens of microseconds to a millisecond and
+    never wait on a network, so the hot path goes through the driver and the calls run
+    on the event loop."""
+
+    backend = "sqlite"
+
+    def engines(self) -> tuple[sa.Engine, sa.Engine]:
+        """WAL (readers never wait for the writer), ``synchronous=NORMAL`` (a commit
+        survives the process being killed; only a power cut can lose the last ones).
+        Commits do not checkpoint the WAL (the commit a checkpoint lands on would wait
+        for it); the service's sweeper does, every second
+        (:meth:`~socm.service.store.FleetStore.checkpoint`)."""
+        write = sa.create_engine(self.url, connect_args={"timeout": 30})
+        read = sa.create_engine(self.url, connect_args={"timeout": 30})
+        for engine, writes in ((write, True), (read, False)):
+            _sqlite_pragmas(engine, writes)
+        return write, read
+
+    def runner(self) -> Runner:
+        # Handed to a thread, SQLite's calls cost more than they take (the threads
+        # contend for the GIL, and a handoff can wait out its 5 ms switch interval:
+        # p99 27 ms at 200 tasks/s, against 5 ms inline).
+        return Inline()
+
+    def lock(self, conn: sa.Connection) -> None:
+        # BEGIN IMMEDIATE: the write lock at BEGIN, so two processes never interleave a
+        # read-then-write (the driver begins nothing itself: isolation_level None).
+        # Through the driver: this runs before every write, and SQLAlchemy's execution
+        # machinery costs ten times the statement.
+        _driver(conn).execute("BEGIN IMMEDIATE")
+
+    def insert(self, table: sa.Table) -> sqlite.Insert:
+        return sqlite.insert(table)
+
+    def newer_than(self, conn: sa.Connection, seq: int) -> bool:
+        # Commits are serial, so the log's last seq says; asked through the driver
+        # (microseconds, where SQLAlchemy's execution machinery costs a tenth of a ms).
+        last = _driver(conn).execute("SELECT max(seq) FROM events").fetchone()[0]
+        return last is not None and last > seq
+
+    def request_task(self, conn: sa.Connection, key: str) -> str | None:
+        row = _driver(conn).execute("SELECT task FROM requests WHERE key = ?",
+                                    (key,)).fetchone()
+        return None if row is None else row[0]
+
+    def checkpoint(self, engine: sa.Engine) -> None:
+        with engine.connect() as conn:
+            conn.exec_driver_sql("PRAGMA wal_checkpoint(PASSIVE)")
+
+
+class PostgreSQL(Dialect):
+    """PostgreSQL through psycopg. Any question is a round trip and a write may wait
+    on other processes' locks, so the calls run in a thread of their own and the hot
+    path asks no more than it must."""
+
+    backend = "postgresql"
+    #: Key of the advisory lock that serializes fleet writes.
+    LOCK_KEY = 0x50C3
+
+    def __init__(self, url: sa.URL):
+        if url.get_driver_name() not in ("psycopg", "psycopg2"):
+            url = url.set(drivername="postgresql+psycopg")
+        super().__init__(url)
+
+    def engines(self) -> tuple[sa.Engine, sa.Engine]:
+        write = sa.create_engine(self.url, pool_pre_ping=True, pool_size=4, max_overflow=4)
+        # reads are single statements: autocommit spares each a BEGIN and a ROLLBACK
+        read = sa.create_engine(self.url, pool_pre_ping=True, pool_size=4, max_overflow=4,
+                                isolation_level="AUTOCOMMIT")
+        return write, read
+
+    def runner(self) -> Runner:
+        return OneThread()
+
+    def lock(self, conn: sa.Connection) -> None:
+        conn.execute(sa.text("SELECT pg_advisory_xact_lock(:key)"), {"key": self.LOCK_KEY})
+
+    def insert(self, table: sa.Table) -> postgresql.Insert:
+        return postgresql.insert(table)
+
+    def newer_than(self, conn: sa.Connection, seq: int) -> bool:
+        return True  # asking would be a round trip: the catch-up query itself asks
+
+    def request_task(self, conn: sa.Connection, key: str) -> str | None:
+        return conn.execute(sa.select(db.requests.c.task)
+                            .where(db.requests.c.key == key)).scalar()
+
+    def checkpoint(self, engine: sa.Engine) -> None:
+        """Nothing to do: the server checkpoints by itself."""
+
+
+def _driver(conn: sa.Connection) -> Any:
+    """The driver's own connection under ``conn``."""
+    return conn.connection.driver_connection
+
+
+def _sqlite_pragmas(engine: sa.Engine, writes: bool) -> None:
+    @sa.event.listens_for(engine, "connect")
+    def _on_connect(dbapi_connection: Any, record: Any) -> None:
+        dbapi_connection.isolation_level = None  # we say when transactions begin
+        cursor = dbapi_connection.cursor()
+        cursor.execute("PRAGMA journal_mode=WAL")
+        cursor.execute("PRAGMA synchronous=NORMAL")
+        cursor.execute("PRAGMA busy_timeout=30000")
+        if writes:
+            cursor.execute("PRAGMA wal_autocheckpoint=0")
+        cursor.close()
