@@ -120,7 +120,19 @@ def test_the_page_draws_the_8x8_map_with_10_labels_and_3_domains(tab):
     assert owners == set(PAPER_ROBOTS)
     assert page.locator("#robots tbody tr").count() == 3
     assert "admin" in page.inner_text("#whoami")
+    assert page.inner_text("#planner") == "planner: ranked"
     tab.shot("dashboard-signed-in")
+    assert tab.errors == []
+
+
+def test_the_page_says_which_planner_runs_and_follows_a_change(tab, served):
+    _, http = served
+    page = tab.page
+    assert page.inner_text("#planner") == "planner: ranked"
+    assert http.put("/planner", json={"planner": "socm"}).json()["planner"] == "socm"
+    assert tab.wait("#planner:text-is('planner: socm')") < 1.0
+    assert http.put("/planner", json={"planner": "ranked"}).status_code == 200
+    tab.wait("#planner:text-is('planner: ranked')")
     assert tab.errors == []
 
 

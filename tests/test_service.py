@@ -503,6 +503,57 @@ def test_the_requests_migration_keeps_the_request_ids_already_logged(tmp_path):
     engine.dispose()
 
 
+# -- the planner ---------------------------------------------------------------------------
+def test_the_planner_is_read_by_anyone_and_changed_by_an_admin_for_every_process(
+        tmp_path, model_files):
+    db = f"sqlite:///{tmp_path / 'fleet.db'}"
+    svc = Service(db, model_files["paper"])
+    assert svc.call("GET", "/planner", "viewer").json() == {
+        "planner": "ranked", "planners": ["ranked", "socm", "greedy", "ssi", "cbba"]}
+    assert error(svc.call("PUT", "/planner", "operator", json={"planner": "socm"}),
+                 403)["code"] == "forbidden"
+    bad = error(svc.call("PUT", "/planner", json={"planner": "milp"}), 422)
+    assert bad["code"] == "invalid_choice" and "static instances" in bad["message"]
+    assert error(svc.call("PUT", "/planner", json={"planner": "auction"}), 422)["code"] == \
+        "invalid_choice"
+    assert error(svc.call("PUT", "/planner", json={}), 422)["code"] == "missing_field"
+    # tasks queued before the switch are the new planner's too
+    svc.online("Robot #1")
+    svc.call("POST", "/tasks", json={"task": "Door"})  # Robot #1 takes it
+    waiting = svc.call("POST", "/tasks", json={"requires": ["Fast"]}).json()
+    assert waiting["status"] == "queued"
+    assert svc.call("PUT", "/planner", json={"planner": "socm"}).json()["planner"] == "socm"
+    changed = [e for e in svc.store.events_after(0) if e["type"] == "planner_changed"]
+    assert [(e["data"], e["reason"]) for e in changed] == [({"planner": "socm"},
+                                                           "planner socm by admin")]
+    svc.online("Robot #3")
+    assert svc.call("GET", f"/tasks/{waiting['booking']['id']}").json()["assigned_to"] == \
+        ["Robot #3"]
+    svc.close()
+    store = FleetStore(db, clock=Clock(svc.clock.now + 1))  # another process, or a restart
+    store.open()
+    assert store.fleet.planner_name == "socm"
+    store.close()
+
+
+def test_a_task_s_place_and_duration_reach_the_planner_and_come_back(service):
+    service.online()
+    service.call("PUT", "/planner", json={"planner": "greedy"})
+    for name, xy in (("Robot #1", (0, 0)), ("Robot #2", (90, 0)), ("Robot #3", (0, 90))):
+        r = service.call("PUT", f"/robots/{name}/state", name,
+                         json={"status": "idle", "location": {"x": xy[0], "y": xy[1]}})
+        assert r.status_code == 200
+    # Fast is Robot #1's and Robot #3's: greedy sends the nearer, Robot #3 (10 m away)
+    task = service.call("POST", "/tasks", json={"requires": ["Fast"], "duration": 60,
+                                                "location": {"x": 0, "y": 80}}).json()
+    assert task["assigned_to"] == ["Robot #3"] and task["duration"] == 60.0
+    assert task["location"] == {"x": 0.0, "y": 80.0}
+    now = service.clock.now
+    assert task["eta"] == {"Robot #3": round((now + 10.0) * 1000)}  # 10 m at 1 m/s
+    bad = error(service.call("POST", "/tasks", json={"task": "Door", "duration": -1}), 422)
+    assert bad["loc"] == ["body", "duration"]
+
+
 # -- settings ------------------------------------------------------------------------------
 def test_a_process_started_by_hand_is_configured_by_socm_variables(tmp_path, model_files,
                                                                     monkeypatch, capsys):
@@ -525,6 +576,8 @@ def test_a_process_started_by_hand_is_configured_by_socm_variables(tmp_path, mod
     ({"SOCM_DB": "sqlite:///x.db", "SOCM_PORT": "http"}, "SOCM_PORT", "wrong_type"),
     ({"SOCM_DB": "sqlite:///x.db", "SOCM_HEARTBEAT_TIMEOUT": "0"}, "SOCM_HEARTBEAT_TIMEOUT",
      "out_of_range"),
+    ({"SOCM_DB": "sqlite:///x.db", "SOCM_PLANNER": "milp"}, "SOCM_PLANNER", "invalid_choice"),
+    ({"SOCM_DB": "sqlite:///x.db", "SOCM_SPEED": "-1"}, "SOCM_SPEED", "out_of_range"),
 ])
 def test_a_missing_or_bad_setting_is_one_error_naming_its_variable(env, loc, code,
                                                                    monkeypatch):
@@ -544,7 +597,8 @@ def test_settings_pass_to_a_worker_through_the_environment_whole(tmp_path, monke
     given = Settings.load(db="sqlite:///x.db", model=tmp_path / "m.npz", port=9000,
                           heartbeat_timeout=2.5, workers=3)
     for name, value in given.environ().items():
-        monkeypatch.setenv(name, value)
+        if value is not None:  # unset: the default (as socm serve leaves it for its workers)
+            monkeypatch.setenv(name, value)
     assert Settings.load() == given
     # the options win over the variables; a setting given neither has its default
     assert Settings.load(db="sqlite:///y.db", port=9001).model_dump() == {

@@ -8,6 +8,8 @@ import json
 import os
 import random
 import signal
+import subprocess
+import sys
 import threading
 import time
 
@@ -266,8 +268,13 @@ def test_serve_with_two_workers_on_postgresql(tmp_path, paper_file, postgres):
     with psycopg.connect(f"host=127.0.0.1 port={pg.port} user=socm dbname=postgres",
                          autocommit=True) as conn:
         conn.execute("CREATE DATABASE workers")
-    server = Server(paper_file, pg.url("workers"), tmp_path, "--workers", "2").start()
+    server = Server(paper_file, pg.url("workers"), tmp_path, "--workers", "2",
+                    "--planner", "socm").start()
     try:
+        for _ in range(6):  # whichever worker answers runs the planner asked for
+            r = httpx.get(f"{server.url}/planner",
+                          headers={"Authorization": f"Bearer {server.token}"})
+            assert r.json()["planner"] == "socm"
         online(server.url, server.token)
         with Load([server.url], server.token, submitters=4, seed=3) as load:
             time.sleep(2)
@@ -275,6 +282,15 @@ def test_serve_with_two_workers_on_postgresql(tmp_path, paper_file, postgres):
         check_no_double_dispatch(all_events(server.url, server.token))
     finally:
         server.kill(signal.SIGTERM)
+
+
+def test_serve_refuses_a_planner_of_static_instances_in_one_line(tmp_path, paper_file):
+    done = subprocess.run([sys.executable, "-m", "socm", "serve", str(paper_file), "--db",
+                           f"sqlite:///{tmp_path / 'fleet.db'}", "--planner", "milp"],
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2 and done.stdout == ""
+    assert done.stderr.startswith("socm: error: --planner: the milp planner plans static")
+    assert len(done.stderr.splitlines()) == 1 and not (tmp_path / "fleet.db").exists()
 
 
 def test_any_request_id_finds_its_task_late_on_postgresql(paper_file, postgres, monkeypatch):

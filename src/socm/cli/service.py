@@ -17,6 +17,7 @@ from rich.table import Table
 
 from ..core.errors import InputError
 from ..fleet import ROBOT_STATUSES
+from ..planners import DEFAULT, live_planners, make_planner
 from ._common import (
     CueOpt,
     JsonOpt,
@@ -76,11 +77,19 @@ def serve_cmd(
     heartbeat_timeout: Annotated[float, typer.Option(
         min=0.1, help="Seconds without a report after which a robot is stale.")] = 30.0,
     workers: Annotated[int, typer.Option(min=1, max=64, help="Service processes.")] = 1,
+    planner: Annotated[str | None, typer.Option(
+        help=f"The planner that decides: {', '.join(live_planners())} (a new database: "
+             f"{DEFAULT}); given, the fleet switches to it.")] = None,
+    speed: Annotated[float, typer.Option(
+        min=1e-6, max=1e6, help="Robots' speed in m/s, for the planners' travel times.")
+                     ] = 1.0,
 ) -> None:
     """Run the fleet service (prints a new database's admin token once)."""
     from ..io import load_model
 
     load_model(model)  # one clear error for a bad file, before any database is touched
+    if planner is not None:
+        make_planner(planner, live=True, loc=("--planner",))
     # the options are the settings' fields, by name (a setting with no option: SOCM_*)
     settings = _extra("socm.service.settings").Settings.load(**ctx.params)
     _extra("socm.service.run").serve(settings, say=lambda line: out.print(line))

@@ -36,6 +36,7 @@ class FleetState(Protocol):
     heartbeat_timeout: float
     speed: float
     generation: int
+    fresh_planner: bool
     freed_log: list[str]
     entered_log: list[str]
     left_log: list[str]
@@ -231,6 +232,8 @@ class LiveView:
 
     @property
     def entered(self) -> list[str]:
+        if self._fleet.fresh_planner:  # it knows nothing yet: all that waits is new to it
+            return list(self._queue)
         return [t for t in self._fleet.entered_log if t in self._queue]
 
     @property

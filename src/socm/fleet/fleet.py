@@ -90,6 +90,8 @@ class Fleet:
         self.speed = float(speed)
         self.planner: Planner | None = (make_planner(planner, live=True)
                                         if isinstance(planner, str) else planner)
+        #: the planner has not decided yet: it is told of every queued task
+        self.fresh_planner = True
         self.robots: dict[str, RobotState] = {}
         self.tasks: dict[str, TaskState] = {}
         self.by_request: dict[str, str] = {}
@@ -110,6 +112,7 @@ class Fleet:
         self.generation = 0  # robots, their capabilities or the model changed
         # what the planner is told of since it last decided
         self._changed = False
+        # (not kept while the planner is fresh: it is told of everything queued)
         self.freed_log: list[str] = []
         self.entered_log: list[str] = []
         self.left_log: list[str] = []
@@ -352,7 +355,7 @@ class Fleet:
         while self._later and self._later[0][0] <= now:  # tasks that may start now
             _, _, task_id = heapq.heappop(self._later)
             if task_id in self._queued:
-                self.entered_log.append(task_id)
+                self._note(self.entered_log, task_id)
                 self._changed = True
         if self.planner is None or not self._changed:
             return []
@@ -361,6 +364,7 @@ class Fleet:
             view = dispatch.LiveView(self, now)
             plan = self.planner.plan(view)
             self.schedule = plan.schedule or {}
+            self.fresh_planner = False
             events = dispatch.carry_out(self, plan, view, now)
         self._changed = False
         self.freed_log.clear()
@@ -403,7 +407,7 @@ class Fleet:
             if "status" in data or "capabilities" in data:
                 self._changed = True
                 if data.get("status") in LOST:
-                    self.freed_log.append(robot.name)  # down: its plans are undone
+                    self._note(self.freed_log, robot.name)  # down: its plans are undone
             if not event.reason.startswith("stale"):
                 robot.last_report = max(robot.last_report, t)
             self._note_idle(event.robot)
@@ -422,10 +426,11 @@ class Fleet:
             if task.earliest_start is not None and task.earliest_start > t:
                 heapq.heappush(self._later, (task.earliest_start, task.number, task.id))
             else:
-                self.entered_log.append(task.id)
+                self._note(self.entered_log, task.id)
         elif kind in (EventType.MODEL_CHANGED, EventType.PLANNER_CHANGED):
             if kind == EventType.PLANNER_CHANGED:
                 self.planner = make_planner(data["planner"], live=True)
+                self.fresh_planner = True
             # the model itself is swapped by switch_model, or use_model on replay
         elif kind.startswith("task_"):
             self._apply_task(event)
@@ -441,7 +446,7 @@ class Fleet:
         task.apply(event)
         if kind == EventType.TASK_DISPATCHED:
             del self._queued[task.id]
-            self.left_log.append(task.id)
+            self._note(self.left_log, task.id)
             for name in task.assigned_to:
                 robot = self.robots[name]
                 robot.task = task.id
@@ -455,10 +460,10 @@ class Fleet:
                     robot.bound_for, robot.arrives = task.location, min(robot.arrives, t)
         elif kind == EventType.TASK_REQUEUED:
             self._queued[task.id] = task
-            self.entered_log.append(task.id)
+            self._note(self.entered_log, task.id)
         elif kind in ENDINGS:
             if self._queued.pop(task.id, None) is not None:
-                self.left_log.append(task.id)
+                self._note(self.left_log, task.id)
             self._release(task)
             self.retention.retire(task.id, self.tasks, self.by_request)
 
@@ -518,6 +523,11 @@ class Fleet:
     def _requeue(self, task: TaskState, now: float, robot: str, why: str) -> Event:
         return Event(EventType.TASK_REQUEUED, now, robot=robot, task=task.id, reason=why)
 
+    def _note(self, log: list[str], item: str) -> None:
+        """What the planner is told of when it next decides (a fresh one is told all)."""
+        if not self.fresh_planner:
+            log.append(item)
+
     def _release(self, task: TaskState) -> None:
         for name in task.assigned_to:
             robot = self.robots.get(name)
@@ -529,7 +539,7 @@ class Fleet:
         robot = self.robots[name]
         if robot.status == "idle" and robot.task is None:
             if name not in self._idle:
-                self.freed_log.append(name)
+                self._note(self.freed_log, name)
                 self._idle.add(name)
         else:
             self._idle.discard(name)

@@ -6,6 +6,7 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from typing import Any
 
+from ..core.errors import CODES as CORE_CODES
 from ..core.errors import InputError
 
 __all__ = ["CODES", "from_pydantic"]
@@ -15,6 +16,7 @@ CODES = {"missing": "missing_field", "extra_forbidden": "unknown_field",
          "json_invalid": "malformed_request", "literal_error": "invalid_choice",
          "enum": "invalid_choice", "too_long": "too_large", "too_short": "empty",
          "greater_than_equal": "out_of_range", "less_than_equal": "out_of_range",
+         "greater_than": "out_of_range", "less_than": "out_of_range",
          "finite_number": "out_of_range", "string_too_long": "invalid_name",
          "string_too_short": "invalid_name"}
 
@@ -25,4 +27,6 @@ def from_pydantic(error: Mapping[str, Any], loc: Sequence[str | int],
     pydantic's words, and ``about`` the value in parentheses when given."""
     message = error.get("msg", "invalid input")
     message = message[:1].lower() + message[1:] + (f" ({about})" if about else "")
-    return InputError(message, loc, code=CODES.get(error.get("type", ""), "wrong_type"))
+    kind = error.get("type", "")  # pydantic's, or one of the core's codes (a validator's)
+    return InputError(message, loc, code=CODES.get(kind, kind if kind in CORE_CODES
+                                                   else "wrong_type"))

@@ -27,7 +27,7 @@ __all__ = ["app_from_env", "open_store", "serve"]
 def open_store(settings: Settings, say: Callable[[str], None] = print) -> FleetStore:
     """The store at ``settings.db``, migrated and loaded; seeded with ``settings.model``
     when new. Says (once) the admin token of a new database, and which model is served."""
-    store = FleetStore(settings.db, settings.heartbeat_timeout)
+    store = FleetStore(settings.db, settings.heartbeat_timeout, speed=settings.speed)
     model_file = settings.model
     data = model_file.read_bytes() if model_file is not None else None
     token = store.open(data, label=model_file.name if model_file else "")
@@ -37,6 +37,10 @@ def open_store(settings: Settings, say: Callable[[str], None] = print) -> FleetS
     if token is not None:
         say("socm: a new database: its admin token, shown this once:")
         say(token)
+    if settings.planner is not None and settings.planner != store.fleet.planner_name:
+        store.write(lambda fleet, now: (None, fleet.use_planner(settings.planner, now,
+                                                                by="socm serve")))
+    say(f"socm: planner {store.fleet.planner_name}")
     return store
 
 

@@ -11,9 +11,11 @@ import json
 from pathlib import Path
 from typing import Any
 
-from pydantic import Field, ValidationError
+from pydantic import Field, ValidationError, field_validator
+from pydantic_core import PydanticCustomError
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
+from ..planners import PLANNERS, live_planners
 from .errors import from_pydantic
 
 __all__ = ["PREFIX", "Settings"]
@@ -35,6 +37,19 @@ class Settings(BaseSettings):
     heartbeat_timeout: float = Field(30.0, ge=0.1, description="seconds without a report "
                                                                "after which a robot is stale")
     workers: int = Field(1, ge=1, le=64, description="service processes")
+    planner: str | None = Field(None, description="the planner that decides: one of "
+                                + ", ".join(live_planners()) + " (unset: the fleet's own, "
+                                "ranked on a new database)")
+    speed: float = Field(1.0, gt=0, le=1e6, allow_inf_nan=False,
+                         description="robots' speed in m/s, for the planners' travel times")
+
+    @field_validator("planner")
+    @classmethod
+    def _live_planner(cls, name: str | None) -> str | None:
+        if name is not None and not (name in PLANNERS and PLANNERS[name].live):
+            raise PydanticCustomError("invalid_choice", "'{name}' is not a planner that runs a "
+                                      "live fleet", {"name": name})
+        return name
 
     @classmethod
     def load(cls, **given: Any) -> Settings:

@@ -59,9 +59,10 @@ class FleetStore:
     """A fleet whose every change is committed to ``url`` before it is acknowledged."""
 
     def __init__(self, url: str, heartbeat_timeout: float = 30.0,
-                 clock: Callable[[], float] = time.time):
+                 clock: Callable[[], float] = time.time, *, speed: float = 1.0):
         self.url = url
         self.heartbeat_timeout = heartbeat_timeout
+        self.speed = speed
         self.clock = clock
         self.dialect = dialect_for(url)
         self.write_engine, self.read_engine = self.dialect.engines()
@@ -277,8 +278,8 @@ class FleetStore:
         with self.read_engine.connect() as conn:
             self.model_id = self.log.last_model_id(conn)
             fleet = Fleet(models.load(conn, self.model_id), self.heartbeat_timeout,
-                          keep_finished=KEEP_FINISHED, load_task=self._stored_task,
-                          find_request=self._stored_request)
+                          speed=self.speed, keep_finished=KEEP_FINISHED,
+                          load_task=self._stored_task, find_request=self._stored_request)
             self.log.replay(conn, fleet)
             self.heartbeats.refresh(conn, fleet.robots)
         self._fleet = fleet
