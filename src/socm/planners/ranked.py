@@ -15,12 +15,13 @@ durations play no part: the map's ranking decides.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from dataclasses import dataclass
 from typing import ClassVar
 
 import numpy as np
 
-from ..core.allocation import split_coverage
+from ..core.allocation import Allocation, split_coverage
+from ..core.query import Query
 from ..core.teams import MAX_TEAM, smallest_team
 from .base import Action, Assign, FleetView, Plan, PlanContext, Refuse, TaskView
 
@@ -41,8 +42,11 @@ class RankedPlanner:
         free = {view.names[int(i)] for i in np.flatnonzero(view.free)}
         if not free:
             return Plan(actions)
+        asked: dict[Query, _Asked] = {}  # tasks asking the same share what the fleet says
         for task in view.queue:
-            action = _decide(view, task, free)
+            if task.query not in asked:
+                asked[task.query] = _Asked.of(view, view.allocation(task.query))
+            action = asked[task.query].decide(task, free)
             if action is None:
                 continue
             actions.append(action)
@@ -53,44 +57,53 @@ class RankedPlanner:
         return Plan(actions)
 
 
-def _decide(view: FleetView, task: TaskView, free: set[str]) -> Assign | Refuse | None:
-    a = view.allocation(task.query)
-    need = a.needs
-    order = [r["robot"] for r in a.ranking]
-    free_order = [name for name in order if name in free]
+@dataclass
+class _Asked:
+    """What one query's allocation says of the whole fleet: its robots in rank order,
+    which can fully do it, and which requirements each fills (for teams)."""
 
-    def able(name: str) -> bool:
-        return not split_coverage(need, view.capabilities(name))[1]
+    allocation: Allocation
+    order: list[str]
+    able: list[bool]
+    best_lacks: list[str]  # what the best-ranked robot lacks
+    weights: np.ndarray
+    capable: np.ndarray
+    whole: bool  # could the whole fleet form a team that covers it?
 
-    if task.policy == "refuse":
-        if not any(able(name) for name in order):
-            missing = split_coverage(need, view.capabilities(order[0]))[1]
-            return Refuse(task.id, tuple(missing),
-                          f"no robot of the fleet can do it (the best lacks "
-                          f"{', '.join(missing)})")
-        team = [name for name in free_order if able(name)][:1]
-    elif task.policy == "coalition" and not any(able(name) for name in free_order):
-        team = _team(view, need, order, free_order)
-    else:
-        cover = {r["robot"]: r["coverage"] for r in a.ranking}
-        team = [name for name in free_order if cover[name] > 0][:1]
-    return Assign(task.id, tuple(team)) if team else None
+    @classmethod
+    def of(cls, view: FleetView, a: Allocation) -> _Asked:
+        need = a.needs
+        order = [r["robot"] for r in a.ranking]
+        able = [not split_coverage(need, view.capabilities(n))[1] for n in order]
+        weights = np.array([need.get(f, 0.0) for f in view.feature_names])
+        caps = np.array([[view.capabilities(n).get(f, 0.0) for f in view.feature_names]
+                         for n in order]).reshape(len(order), len(weights))
+        capable = caps >= weights[None, :]
+        whole = smallest_team(weights, capable, list(range(len(order))), MAX_TEAM).complete
+        best_lacks = split_coverage(need, view.capabilities(order[0]))[1] if order else []
+        return cls(a, order, able, best_lacks, weights, capable, whole)
 
+    def decide(self, task: TaskView, free: set[str]) -> Assign | Refuse | None:
+        free_order = [i for i, name in enumerate(self.order) if name in free]
+        if task.policy == "refuse":
+            if not any(self.able):
+                return Refuse(task.id, tuple(self.best_lacks),
+                              f"no robot of the fleet can do it (the best lacks "
+                              f"{', '.join(self.best_lacks)})")
+            team = [i for i in free_order if self.able[i]][:1]
+        elif task.policy == "coalition" and not any(self.able[i] for i in free_order):
+            team = self._team(free_order)
+        else:
+            cover = [r["coverage"] for r in self.allocation.ranking]
+            team = [i for i in free_order if cover[i] > 0][:1]
+        return Assign(task.id, tuple(self.order[i] for i in team)) if team else None
 
-def _team(view: FleetView, need: Mapping[str, float], order: list[str],
-          free_order: list[str]) -> list[str]:
-    """The smallest team of free robots that covers ``need``, in rank order; when even
-    the whole fleet could not, the best partial team of free robots now."""
-    weights = np.array([need.get(f, 0.0) for f in view.feature_names])
-    caps = np.array([[view.capabilities(n).get(f, 0.0) for f in view.feature_names]
-                     for n in order])
-    capable = caps >= weights[None, :]
-    whole = smallest_team(weights, capable, list(range(len(order))), MAX_TEAM)
-    free = set(free_order)
-    ranked_free = [i for i, n in enumerate(order) if n in free]
-    if not ranked_free:
-        return []
-    now_team = smallest_team(weights, capable, ranked_free, MAX_TEAM)
-    if now_team.complete or not whole.complete:
-        return [order[i] for i in now_team.members]
-    return []  # a whole team exists but some of it is busy: wait for it
+    def _team(self, free_order: list[int]) -> list[int]:
+        """The smallest team of free robots that covers the needs, in rank order; when
+        even the whole fleet could not, the best partial team of free robots now."""
+        if not free_order:
+            return []
+        now_team = smallest_team(self.weights, self.capable, free_order, MAX_TEAM)
+        if now_team.complete or not self.whole:
+            return list(now_team.members)
+        return []  # a whole team exists but some of it is busy: wait for it

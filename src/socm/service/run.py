@@ -40,7 +40,6 @@ def open_store(settings: Settings, say: Callable[[str], None] = print) -> FleetS
     if settings.planner is not None and settings.planner != store.fleet.planner_name:
         store.write(lambda fleet, now: (None, fleet.use_planner(settings.planner, now,
                                                                 by="socm serve")))
-    say(f"socm: planner {store.fleet.planner_name}")
     return store
 
 
@@ -49,7 +48,8 @@ def serve(settings: Settings, say: Callable[[str], None] = print) -> None:
     processes that read them from the environment."""
     store = open_store(settings, say)
     host, port = settings.host, settings.port
-    say(f"socm: serving {settings.db} on http://{host}:{port} (docs at /docs)")
+    say(f"socm: serving {settings.db} on http://{host}:{port} with the "
+        f"{store.fleet.planner_name} planner (docs at /docs)")
     options: dict[str, Any] = {"host": host, "port": port, "log_level": "info",
                                "access_log": False, "timeout_graceful_shutdown": 3}
     if settings.workers == 1:
