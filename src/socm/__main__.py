@@ -24,7 +24,7 @@ def run() -> int:
     from .cli import main
 
     if noted:
-        sys.stderr.write(f"socm: {_NAMES[noted[0]]}\n")
+        sys.stderr.write(f"socm: {_NAMES[signal.Signals(noted[0])]}\n")
         return 128 + noted[0]
     return main()
 

@@ -96,7 +96,7 @@ def main(argv: list[str] | None = None) -> int:
                 signal.signal(s, handler)
             sys.unraisablehook = hook
     except _Signalled as exc:
-        err.print(f"socm: {_SIGNALS[exc.signum]}")
+        err.print(f"socm: {_SIGNALS[signal.Signals(exc.signum)]}")
         return 128 + exc.signum
 
 

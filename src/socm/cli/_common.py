@@ -51,11 +51,6 @@ def progress_bar(description: str, show: bool):
     return bar, advance
 
 
-def choices(name: str, values: tuple[str, ...]) -> type[StrEnum]:
-    """An option's choices as the Enum typer wants, from the library's own tuple."""
-    return StrEnum(name, {v: v for v in values})
-
-
 def constrained(owner: type, name: str):
     """An option callback that checks a value against ``owner``'s constraint table."""
     constraints = constraints_of(owner, name)
@@ -132,8 +127,30 @@ def print_pairs(title: str, rows: list[tuple[str, str]]) -> None:
     out.print(table)
 
 
-Method = choices("Method", METHODS)
-Policy = choices("Policy", POLICIES)
+# An option's choices as the Enum typer wants. Written out (a type checker cannot see the
+# members of an Enum built at run time), each the library's own tuple: ``same_choices``
+# and the tests hold them to it.
+
+
+def same_choices(enum: type[StrEnum], values: tuple[str, ...]) -> None:
+    """Refuse, at import, an option Enum that drifted from the library's tuple."""
+    if tuple(enum) != values:
+        raise RuntimeError(f"{enum.__name__}: choices {tuple(enum)} differ from {values}")
+
+
+class Method(StrEnum):
+    associative = "associative"
+    domain = "domain"
+
+
+class Policy(StrEnum):
+    allocate = "allocate"
+    refuse = "refuse"
+    coalition = "coalition"
+
+
+same_choices(Method, METHODS)
+same_choices(Policy, POLICIES)
 
 TaskOpt = Annotated[str | None, typer.Option("--task", help="A learned task id (symbol + "
                                              "attributes).")]

@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import time
+from enum import StrEnum
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, TypedDict
 
 import typer
 from rich.table import Table
 
-from ..core.contextual import DOMAIN_MODES
+from ..core.contextual import DOMAIN_MODES, DomainMode
 from ..core.ensemble import Ensemble
 from ..core.errors import InputError
 from ..core.model import SOCM
@@ -29,7 +30,6 @@ from ._common import (
     TaskOpt,
     app,
     at_option,
-    choices,
     constrained,
     err,
     model_path,
@@ -38,6 +38,7 @@ from ._common import (
     print_pairs,
     progress_bar,
     query_of,
+    same_choices,
     weights_text,
 )
 
@@ -48,8 +49,31 @@ _PROGRESS_WORK = 50_000_000
 #: Largest lattice ``show`` draws: a 100 x 100 map takes about 6 s, time grows with units.
 MAX_SHOW_UNITS = 40_000
 
-Domains = choices("Domains", DOMAIN_MODES)
-Algorithm = choices("Algorithm", ALGORITHMS)
+
+class Domains(StrEnum):
+    unit = "unit"
+    task = "task"
+
+
+class Algorithm(StrEnum):
+    online = "online"
+    batch = "batch"
+
+
+same_choices(Domains, DOMAIN_MODES)
+same_choices(Algorithm, ALGORITHMS)
+
+
+class _MapParams(TypedDict):
+    """What ``train`` passes on to a map (or to each map of an ensemble)."""
+
+    rows: int | None
+    cols: int | None
+    iterations: int
+    sigma0: float
+    eta0: float
+    domains: DomainMode
+    algorithm: str
 
 
 def _load(model_file: Path, robots: Path | None):
@@ -107,14 +131,15 @@ def train_cmd(
     if ensemble is not None and keep is not None and keep > ensemble:
         raise InputError(f"--keep {keep} is more than --ensemble {ensemble}")
     scn = load_scenario(scenario)
-    params = dict(rows=rows, cols=cols, iterations=iterations, sigma0=sigma0, eta0=eta0,
-                  domains=domains.value, algorithm=algorithm.value)
+    params = _MapParams(rows=rows, cols=cols, iterations=iterations, sigma0=sigma0, eta0=eta0,
+                        domains=domains.value, algorithm=algorithm.value)
     if ensemble is not None:
         _train_ensemble(scn, output, seed, params, ensemble, bootstrap, keep, scheduler,
                         2 if jobs is None else jobs)
         return
     model = SOCM(**params, random_state=seed)
     som = model.make_map(scn)
+    assert som.rows is not None and som.cols is not None  # make_map sizes an unset lattice
     dim = len(scn.tasks) + len(scn.features)
     per_step = len(scn.tasks) if algorithm is Algorithm.batch else 1  # inputs per iteration
     work = iterations * per_step * (som.rows * som.cols) * dim
@@ -137,8 +162,9 @@ def train_cmd(
     ])
 
 
-def _train_ensemble(scn, output: Path, seed: int, params: dict, n_maps: int, bootstrap: bool,
-                    keep: int | None, scheduler: str | None, jobs: int) -> None:
+def _train_ensemble(scn, output: Path, seed: int, params: _MapParams, n_maps: int,
+                    bootstrap: bool, keep: int | None, scheduler: str | None,
+                    jobs: int) -> None:
     start = time.perf_counter()
     model = Ensemble(n_maps, bootstrap=bootstrap, keep=keep, random_state=seed, n_jobs=jobs,
                      scheduler=scheduler, **params).fit(scn)

@@ -8,6 +8,7 @@ the research commands stay light).
 from __future__ import annotations
 
 import importlib
+from enum import StrEnum
 from pathlib import Path
 from types import ModuleType
 from typing import Annotated
@@ -15,6 +16,7 @@ from typing import Annotated
 import typer
 from rich.table import Table
 
+from ..core.allocation import POLICIES
 from ..core.errors import InputError
 from ..fleet import ROBOT_STATUSES
 from ..planners import DEFAULT, live_planners, make_planner
@@ -24,19 +26,41 @@ from ._common import (
     RequiresOpt,
     SymbolOpt,
     app,
-    choices,
     out,
     print_json,
     query_of,
+    same_choices,
     share,
     weights_text,
 )
 
 DEFAULT_DB = "sqlite:///socm-fleet.db"
 DEFAULT_URL = "http://127.0.0.1:8750"
-Role = choices("Role", ("viewer", "operator", "admin", "robot"))
-RobotStatus = choices("RobotStatus", ROBOT_STATUSES)
-FleetPolicy = choices("FleetPolicy", ("allocate", "refuse", "coalition"))
+
+
+class Role(StrEnum):
+    viewer = "viewer"
+    operator = "operator"
+    admin = "admin"
+    robot = "robot"
+
+
+class RobotStatus(StrEnum):
+    idle = "idle"
+    working = "working"
+    charging = "charging"
+    error = "error"
+    offline = "offline"
+
+
+class FleetPolicy(StrEnum):
+    allocate = "allocate"
+    refuse = "refuse"
+    coalition = "coalition"
+
+
+same_choices(RobotStatus, ROBOT_STATUSES)
+same_choices(FleetPolicy, POLICIES)
 
 DbOpt = Annotated[str, typer.Option("--db", help="Database URL: sqlite:///PATH or "
                                                  "postgresql+psycopg://USER@HOST/DB.")]

@@ -134,7 +134,9 @@ def _battery(text: str):
         raise InputError(f"{text[:40]!r}: RANGE,WORK,CHARGE[,RESERVE], e.g. 2000,600,300",
                          ("--battery",), code="wrong_type") from None
     try:
-        return Battery(*values)
+        range_, work, charge, *reserve = values
+        return (Battery(range_, work, charge, reserve[0]) if reserve
+                else Battery(range_, work, charge))
     except InputError as exc:
         raise exc.located("--battery") from None
 

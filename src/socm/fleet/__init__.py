@@ -17,7 +17,15 @@ The service (``socm.service``) persists the events; the mission simulator
 
 from .events import Event, EventType
 from .fleet import Fleet, FleetError
-from .state import OPEN, ROBOT_STATUSES, TASK_STATUSES, RobotState, TaskState
+from .state import (
+    OPEN,
+    ROBOT_STATUSES,
+    TASK_STATUSES,
+    RobotState,
+    RobotStatus,
+    TaskState,
+    TaskStatus,
+)
 
 __all__ = ["OPEN", "ROBOT_STATUSES", "TASK_STATUSES", "Event", "EventType", "Fleet",
-           "FleetError", "RobotState", "TaskState"]
+           "FleetError", "RobotState", "RobotStatus", "TaskState", "TaskStatus"]

@@ -141,7 +141,7 @@ class Fleet:
 
     @property
     def feature_names(self) -> Sequence[str]:
-        return self.model.scenario_.feature_names  # type: ignore[attr-defined, no-any-return]
+        return self.model.scenario_.feature_names
 
     @property
     def planner_name(self) -> str | None:
@@ -233,7 +233,7 @@ class Fleet:
                 return self.task(known), []
         q = Query.parse(query, loc)
         scn = self.model.scenario_
-        q.check(scn.task_ids, scn.feature_names, loc)  # type: ignore[attr-defined]
+        q.check(scn.task_ids, scn.feature_names, loc)
         check_choice("policy", policy, POLICIES)
         if isinstance(priority, bool) or not isinstance(priority, int):
             raise InputError(f"priority must be an integer, got {priority!r}", ("priority",),
@@ -318,14 +318,14 @@ class Fleet:
                      model_id: int | None = None) -> list[Event]:
         """Allocate with ``model`` from now on; tasks in flight keep their assignments.
         ``model_id`` is recorded in the event, for whoever stores the models."""
-        if model.scenario_.feature_names != self.feature_names:  # type: ignore[attr-defined]
+        if model.scenario_.feature_names != self.feature_names:
             raise FleetError("the new model's features differ from the old one's; tasks in "
                              "flight could not be read", ("model",))
         self.use_model(model)
         scn = model.scenario_
         return self._run([Event(EventType.MODEL_CHANGED, now, reason=label or "model changed",
-                                data={"model_id": model_id, "tasks": len(scn.tasks),  # type: ignore[attr-defined]
-                                      "features": len(scn.features)})], now)  # type: ignore[attr-defined]
+                                data={"model_id": model_id, "tasks": len(scn.tasks),
+                                      "features": len(scn.features)})], now)
 
     def use_model(self, model: Allocator) -> None:
         """Swap the model without an event (replaying a ``model_changed`` event)."""

@@ -17,17 +17,19 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Literal, get_args
 
 from ..core.errors import InputError, Loc
 from ..core.query import Query
 from .events import ENDINGS, Event, EventType, Location
 
-__all__ = ["LOST", "OPEN", "ROBOT_STATUSES", "TASK_STATUSES", "RobotState", "TaskState",
-           "check_battery", "check_duration", "check_location"]
+__all__ = ["LOST", "OPEN", "ROBOT_STATUSES", "TASK_STATUSES", "RobotState", "RobotStatus",
+           "TaskState", "TaskStatus", "check_battery", "check_duration", "check_location"]
 
-ROBOT_STATUSES = ("idle", "working", "charging", "error", "offline")
-TASK_STATUSES = ("queued", "dispatched", "underway", "completed", "failed", "canceled")
+RobotStatus = Literal["idle", "working", "charging", "error", "offline"]
+TaskStatus = Literal["queued", "dispatched", "underway", "completed", "failed", "canceled"]
+ROBOT_STATUSES: tuple[RobotStatus, ...] = get_args(RobotStatus)
+TASK_STATUSES: tuple[TaskStatus, ...] = get_args(TaskStatus)
 #: Tasks not yet ended.
 OPEN = ("queued", "dispatched", "underway")
 #: Statuses in which a robot cannot keep a task.

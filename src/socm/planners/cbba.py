@@ -28,9 +28,10 @@ import operator
 from collections.abc import Mapping
 from dataclasses import dataclass
 from functools import cached_property
-from typing import ClassVar
+from typing import ClassVar, Literal
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ._plans import PlansAhead
 from ._teams import capable
@@ -54,7 +55,8 @@ class CBBAResult:
     converged: bool
 
 
-def _array(name, x, shape, kind):
+def _array(name: str, x: ArrayLike, shape: tuple[int | None, ...],
+           kind: Literal["b", "i", "f"]) -> np.ndarray:
     """``x`` as an array of ``shape`` (None: any length); kind 'b' bool, 'i' int, 'f' float."""
     a = np.asarray(x)
     if a.ndim != len(shape) or any(n not in (None, m) for n, m in zip(shape, a.shape, strict=True)):
@@ -99,13 +101,15 @@ class _Problem:
 
     @cached_property
     def between(self) -> np.ndarray:  # item -> item travel
-        return self.travel[np.ix_(self.place, self.place)]
+        travel: np.ndarray = self.travel[np.ix_(self.place, self.place)]
+        return travel
 
     @cached_property
     def from_agent(self) -> np.ndarray:  # agent's place -> item travel
-        return self.travel[np.ix_(self.agent_place, self.place)]
+        travel: np.ndarray = self.travel[np.ix_(self.agent_place, self.place)]
+        return travel
 
-    def value(self, finish):
+    def value(self, finish: np.ndarray) -> np.ndarray:
         return np.exp(-self.rate * (finish - self.t0))
 
     def timeline(self, i: int, path: list[int]) -> tuple[np.ndarray, np.ndarray]:
@@ -143,7 +147,8 @@ class _Problem:
         return gain
 
 
-def _build(prob: _Problem, i: int, bundle, path, y, z, max_bundle: int) -> None:
+def _build(prob: _Problem, i: int, bundle: list[int], path: list[int], y: np.ndarray,
+           z: np.ndarray, max_bundle: int) -> None:
     """Phase 1 for agent ``i``: grow its bundle greedily (``y``, ``z``: its own rows)."""
     # Bid warping, the standard fix for scores without diminishing marginal gain (DMG): a
     # bid is capped at the bid on the item added before it, so bids fall along the bundle
@@ -171,7 +176,7 @@ def _build(prob: _Problem, i: int, bundle, path, y, z, max_bundle: int) -> None:
         free[j] = False
 
 
-def _consensus(t: int, Y, Z, S, slots: np.ndarray) -> None:
+def _consensus(t: int, Y: np.ndarray, Z: np.ndarray, S: np.ndarray, slots: np.ndarray) -> None:
     """Phase 2 exchange, in place: each agent reads its neighbours' tables as sent in round
     ``t`` and applies the paper's Table I to each message in turn (slot r: every agent's
     r-th neighbour, vectorized over agents and items). Where both sides name a bidder this
@@ -208,7 +213,7 @@ def _consensus(t: int, Y, Z, S, slots: np.ndarray) -> None:
         S[rec, snd] = t
 
 
-def _release(i: int, bundle, path, y, z) -> None:
+def _release(i: int, bundle: list[int], path: list[int], y: np.ndarray, z: np.ndarray) -> None:
     """Drop the first item agent ``i`` was outbid on and everything added after it."""
     lost = next((n for n, j in enumerate(bundle) if z[j] != i), None)
     if lost is None:
@@ -221,7 +226,7 @@ def _release(i: int, bundle, path, y, z) -> None:
     path[:] = [j for j in path if j not in dropped]
 
 
-def _settle(bundles, paths, Y) -> None:
+def _settle(bundles: list[list[int]], paths: list[list[int]], Y: np.ndarray) -> None:
     """Without convergence: each item claimed twice stays with the larger bid (then the
     lower agent index); the others release it and what they added after it."""
     while True:
@@ -241,9 +246,11 @@ def _settle(bundles, paths, Y) -> None:
                 paths[a][:] = [i for i in paths[a] if i not in dropped]
 
 
-def cbba(capable, item_place, item_duration, item_group, agent_place, agent_time, travel,
-         *, max_bundle=None, neighbours=None, discount=0.95, time_scale=None,
-         max_rounds=None) -> CBBAResult:
+def cbba(capable: ArrayLike, item_place: ArrayLike, item_duration: ArrayLike,
+         item_group: ArrayLike, agent_place: ArrayLike, agent_time: ArrayLike,
+         travel: ArrayLike, *, max_bundle: int | None = None,
+         neighbours: ArrayLike | None = None, discount: float = 0.95,
+         time_scale: float | None = None, max_rounds: int | None = None) -> CBBAResult:
     """Allocate items to agents with CBBA (see the module docstring).
 
     ``capable`` (agents x items) says who may win what; items of one ``item_group`` are the

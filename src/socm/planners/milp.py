@@ -27,6 +27,7 @@ import contextlib
 import os
 import sys
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import ClassVar
 
@@ -56,9 +57,15 @@ class MILPResult:
 class _Model:
     """Columns by name and rows as sparse triplets: the bookkeeping of a MILP."""
 
-    def __init__(self):
-        self.lower, self.upper, self.integral = [], [], []
-        self.rows, self.cols, self.vals, self.lo, self.hi = [], [], [], [], []
+    def __init__(self) -> None:
+        self.lower: list[float] = []
+        self.upper: list[float] = []
+        self.integral: list[int] = []
+        self.rows: list[int] = []
+        self.cols: list[int] = []
+        self.vals: list[float] = []
+        self.lo: list[float] = []
+        self.hi: list[float] = []
 
     def add(self, count: int, lower: float, upper: float, integral: bool) -> np.ndarray:
         first = len(self.lower)
@@ -92,7 +99,7 @@ def solve_milp(instance: MRTAInstance, time_limit: float = 60.0) -> MILPResult:
     horizon = float(T_e.sum() + (n + 1) * T_t.max())
     m = _Model()
     arcs = [(i, j) for i in range(n + 1) for j in range(1, n + 2) if i != j]
-    x = {}
+    x: dict[tuple[int, int, int], int] = {}
     for k in range(K):
         for (i, j), c in zip(arcs, m.add(len(arcs), 0, 1, True), strict=True):
             x[k, i, j] = c
@@ -102,7 +109,7 @@ def solve_milp(instance: MRTAInstance, time_limit: float = 60.0) -> MILPResult:
     E = m.add(K, 0, horizon, False)
     C = m.add(1, 0, horizon, False)[0]
 
-    def into(k, t):
+    def into(k: int, t: int) -> list[tuple[int, float]]:
         return [(x[k, i, t], 1.0) for i in range(n + 1) if i != t]
 
     for k in range(K):
@@ -150,9 +157,10 @@ def solve_milp(instance: MRTAInstance, time_limit: float = 60.0) -> MILPResult:
         return MILPResult("none", None, None, None, seconds)
     status = "optimal" if result.status == 0 else "feasible"
     chosen = result.x > 0.5
-    routes = []
+    routes: list[list[int]] = []
     for k in range(K):
-        route, here = [], 0
+        route: list[int] = []
+        here = 0
         while True:
             here = next(j for j in range(1, n + 2) if j != here and chosen[x[k, here, j]])
             if here == end:
@@ -166,7 +174,7 @@ def solve_milp(instance: MRTAInstance, time_limit: float = 60.0) -> MILPResult:
 
 
 @contextlib.contextmanager
-def _quiet_stdout():
+def _quiet_stdout() -> Iterator[None]:
     """HiGHS prints a line of its own to the process's stdout now and then, even with
     ``disp`` off (seen with SciPy 1.17): it would corrupt a ``--json`` answer, so the
     solve runs with file descriptor 1 on /dev/null."""
@@ -190,7 +198,7 @@ class MilpPlanner(AuctionPlanner):
     name: ClassVar[str] = "milp"
     live: ClassVar[bool] = False
 
-    def __init__(self, context: PlanContext | None = None):
+    def __init__(self, context: PlanContext | None = None) -> None:
         super().__init__(context)
         instance = self.context.instance
         if instance is None:

@@ -27,7 +27,7 @@ from matplotlib.patheffects import withStroke
 from matplotlib.text import Text
 from scipy import ndimage
 
-from ._common import freeze_layout, glyphs_said_on_save, new_figure
+from ._common import freeze_layout, glyphs_said_on_save, new_figure, renderer_of
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -146,9 +146,16 @@ def _line_scale(shape: tuple[int, int]) -> float:
 
 def _text_size(fig: Figure, text: str, fontsize: float) -> tuple[float, float]:
     """Width and height of ``text`` in points, as ``fig``'s renderer will draw it."""
-    extent = Text(text=text, fontsize=fontsize, figure=fig).get_window_extent(
-        fig.canvas.get_renderer())
+    extent = Text(text=text, fontsize=fontsize, figure=fig).get_window_extent(renderer_of(fig))
     return extent.width * 72.0 / fig.dpi, extent.height * 72.0 / fig.dpi
+
+
+def _figure_of(ax: Axes) -> Figure:
+    """The figure ``ax`` is drawn in."""
+    fig = ax.get_figure(root=True)
+    if fig is None:
+        raise ValueError("the axes are in no figure")
+    return fig
 
 
 def _code(task: int) -> str:
@@ -243,9 +250,9 @@ def _anchors(grid: np.ndarray) -> list[tuple[int, float, float, int]]:
     order = np.lexsort((off, -depth, flat))  # stable: the lowest index wins full ties
     centres = order[np.r_[0, np.flatnonzero(np.diff(flat[order])) + 1]]  # one per region
     # horizontal runs: a run starts at each row's start and wherever the region changes
-    starts = np.ones(grid.shape, dtype=bool)
-    starts[:, 1:] = regions[:, 1:] != regions[:, :-1]
-    starts = starts.ravel()
+    changes = np.ones(grid.shape, dtype=bool)
+    changes[:, 1:] = regions[:, 1:] != regions[:, :-1]
+    starts = changes.ravel()
     run = np.cumsum(starts) - 1
     length = np.bincount(run)[run]
     start_col = np.maximum.accumulate(np.where(starts, np.arange(flat.size), 0)) % cols
@@ -260,7 +267,7 @@ def _anchors(grid: np.ndarray) -> list[tuple[int, float, float, int]]:
     return out
 
 
-def _write_labels(ax: Axes, labels: list[tuple[float, float, tuple[str, ...]]],
+def _write_labels(ax: Axes, labels: Sequence[tuple[float, float, tuple[str, ...]]],
                   shape: tuple[int, int], unit: float, fontsize: float) -> dict[int, str]:
     """Write each label ``(x, y, texts)`` as the first of its texts that overlaps no label before.
 
@@ -274,10 +281,10 @@ def _write_labels(ax: Axes, labels: list[tuple[float, float, tuple[str, ...]]],
         The text written for the index of each label written.
     """
     rows, cols = shape
-    fig = ax.get_figure()
+    fig = _figure_of(ax)
     size = functools.cache(lambda text: _text_size(fig, text, fontsize))
     boxes = np.empty((len(labels), 4))  # x, y, half width, half height of the labels written
-    written = {}
+    written: dict[int, str] = {}
     for i, (x0, y0, texts) in enumerate(labels):
         for text in texts:
             w, h = size(text)
@@ -323,7 +330,7 @@ def _draw_contextual_map(ax: Axes, model: SOCM, lighten: float) -> tuple[float, 
     ax.imshow(colors[labels], extent=(-0.5, cols - 0.5, rows - 0.5, -0.5),
               interpolation="nearest", zorder=0)
     _draw_borders(ax, labels, "cluster-borders", CLUSTER_BORDER)
-    fig = ax.get_figure()
+    fig = _figure_of(ax)
     unit = _unit_points((rows, cols))
     size = _label_fontsize((rows, cols))
     shown = np.unique(labels)
@@ -370,10 +377,10 @@ def _loose_legend(fig: Figure, handles: list, **kwargs) -> Legend:
 
 def _add_key(fig: Figure, key: list[Patch], tall: float) -> Bbox:
     """The task key at the right, in as many columns as keep it ``tall`` pixels at most."""
-    style = {"loc": "outside right upper", "fontsize": KEY_FONTSIZE, "title": "unit labels",
-             "title_fontsize": KEY_FONTSIZE, "alignment": "left", "frameon": False,
-             "handlelength": 1.0}
-    renderer = fig.canvas.get_renderer()
+    style: dict[str, Any] = {"loc": "outside right upper", "fontsize": KEY_FONTSIZE,
+                             "title": "unit labels", "title_fontsize": KEY_FONTSIZE,
+                             "alignment": "left", "frameon": False, "handlelength": 1.0}
+    renderer = renderer_of(fig)
     # entries are evenly spaced: columns of one and two entries give the pitch
     one, two = (_loose_legend(fig, key[:n], **style).get_window_extent(renderer).height
                 for n in (1, 2))
@@ -389,8 +396,8 @@ def _add_robot_legend(fig: Figure, robots: list[Line2D], wide: float, tall: floa
     It gets more columns, and the figure grows wider, if that keeps it from
     being taller than ``tall`` pixels.
     """
-    style = {"loc": "outside lower center", "frameon": False}
-    renderer = fig.canvas.get_renderer()
+    style: dict[str, Any] = {"loc": "outside lower center", "frameon": False}
+    renderer = renderer_of(fig)
     # one column gives the widest entry and the pitch of the entries
     probe = _loose_legend(fig, robots, ncols=1, **style)
     column = probe.get_window_extent(renderer)
@@ -413,7 +420,7 @@ def _finish(fig: Figure, ax: Axes, shape: tuple[int, int], unit: float,
     axes' ticks, labels and title and the legends have the same size wherever
     constrained layout puts them.
     """
-    renderer = fig.canvas.get_renderer()
+    renderer = renderer_of(fig)
     dpi = fig.dpi
     rows, cols = shape
     map_w, map_h = cols * unit / 72.0, rows * unit / 72.0
@@ -421,6 +428,8 @@ def _finish(fig: Figure, ax: Axes, shape: tuple[int, int], unit: float,
     ax.apply_aspect()
     box = ax.get_window_extent(renderer)
     xaxis, yaxis = ax.xaxis.get_tightbbox(renderer), ax.yaxis.get_tightbbox(renderer)
+    if xaxis is None or yaxis is None:  # (lattice axes draw both)
+        raise ValueError("the lattice axes lack an axis")
     title = ax.title.get_window_extent(renderer)
     overhang = max(0.0, title.width / dpi - map_w) / 2  # a wide title sticks out on both sides
     body_w = (max((box.x0 - min(xaxis.x0, yaxis.x0)) / dpi, overhang) + map_w
@@ -487,7 +496,8 @@ def feature_map_figure(task_bmus: Sequence[int] | np.ndarray, lattice_shape: tup
     unit = _unit_points(shape)
     ax.scatter(c.ravel(), r.ravel(), s=(0.85 * unit) ** 2, color=UNIT_COLOR, zorder=1)
     size = _label_fontsize(shape)
-    stacks = [(int(bmu), np.flatnonzero(bmus == bmu)) for bmu in np.unique(bmus)]
+    stacks: list[tuple[int, list[int]]] = [(int(bmu), np.flatnonzero(bmus == bmu).tolist())
+                                           for bmu in np.unique(bmus)]
     widest = max((_text_size(fig, name, size)[0] for name in task_ids), default=0.0)
     # stacks of ids where the ids fit a unit and a lone id (0.25 unit high) is legible
     if widest <= FULL_LABEL_FILL * unit and 0.85 * 0.25 * unit >= MIN_FONTSIZE:

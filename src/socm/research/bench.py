@@ -28,7 +28,9 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -77,7 +79,7 @@ class BenchPlan:
 
 
 def _grid(sizes, densities, overlaps, per: int) -> tuple[dict, ...]:
-    specs = []
+    specs: list[dict[str, Any]] = []
     for tasks, features, robots in sizes:
         for density in densities:
             for overlap in overlaps:
@@ -187,7 +189,7 @@ def _evaluate_ensembles(scn, Q, ids, maps: int, seeds: int, covs, best, able, ru
         chosen = {"learned": ens.allocate_many(task=ids).robot,
                   "symbol_only": ens.allocate_many(symbol=ids).robot,
                   "novel": ens.allocate_many(requires=Q).robot}
-        alloc = median_seconds(lambda e=ens: e.allocate_many(requires=Q), repeat=1)
+        alloc = median_seconds(partial(ens.allocate_many, requires=Q), repeat=1)
         _single_query_metrics(runs, "ensemble", chosen, covs, best, able)
         _batch_metrics(runs, "ensemble", None, covs["learned"], 0.0)
         runs.add("ensemble", "train_seconds", train_seconds)
@@ -236,7 +238,7 @@ def _evaluate_scenario(scn, Q: np.ndarray, seeds: int, runs: _Runs, index: int,
             chosen = {"learned": model.allocate_many(task=ids, method=method).robot,
                       "symbol_only": model.allocate_many(symbol=ids, method=method).robot,
                       "novel": model.allocate_many(requires=Q, method=method).robot}
-            alloc = median_seconds(lambda m=model, k=method: m.allocate_many(requires=Q, method=k))
+            alloc = median_seconds(partial(model.allocate_many, requires=Q, method=method))
             # As `socm dispatch` does: each task to its best free robot that covers some of it.
             batch = baselines.sequential(model.rank_many(task=ids, method=method),
                                          covs["learned"] > 0)
@@ -331,6 +333,16 @@ def minisom_online(X: np.ndarray, rows: int, cols: int, iterations: int, seed: i
     return som
 
 
+def _fit_new(scn: Any) -> SOCM:
+    """A new map (seed 0) fitted to ``scn``."""
+    return SOCM(random_state=0).fit(scn)
+
+
+def _minisom_bmus(som: Any, X: np.ndarray) -> np.ndarray:
+    """The BMU of every row of ``X`` on MiniSom's map ``som``."""
+    return np.argmin(som._distance_from_weights(X), axis=1)
+
+
 def scaling(plan: BenchPlan, progress: Callable[[int, int], None] | None = None) -> dict:
     """Training and allocation time against tasks, features and lattice size.
 
@@ -346,7 +358,7 @@ def scaling(plan: BenchPlan, progress: Callable[[int, int], None] | None = None)
         have_minisom = True
     except ImportError:
         have_minisom = False
-    out = {"tasks": [], "features": [], "lattice": [], "minisom": have_minisom,
+    out: dict[str, Any] = {"tasks": [], "features": [], "lattice": [], "minisom": have_minisom,
            "iterations": plan.scaling_iterations}
     steps = len(plan.tasks_axis) + len(plan.features_axis) + len(plan.lattices) * len(plan.inputs)
     done = 0
@@ -363,10 +375,10 @@ def scaling(plan: BenchPlan, progress: Callable[[int, int], None] | None = None)
             scn = generate_scenario(tasks, features, 10, seed=v)
             Q = random_requirements(10_000, features, seed=v)
             model = SOCM(random_state=0).fit(scn)
-            train = median_seconds(lambda s=scn: SOCM(random_state=0).fit(s))
-            alloc = median_seconds(lambda m=model, q=Q: m.allocate_many(requires=q)) / len(Q)
-            row = {axis: v, "lattice": list(model.lattice_shape), "train_seconds": train,
-                   "allocate_seconds": alloc}
+            train = median_seconds(partial(_fit_new, scn))
+            alloc = median_seconds(partial(model.allocate_many, requires=Q)) / len(Q)
+            row: dict[str, Any] = {axis: v, "lattice": list(model.lattice_shape),
+                                   "train_seconds": train, "allocate_seconds": alloc}
             if axis == "tasks":  # peak memory of a fresh process fitting it
                 row["peak_mb"] = fit_in_child(tasks, features, 10, seed=v)["peak_mb"]
             out[axis].append(row)
@@ -380,7 +392,7 @@ def scaling(plan: BenchPlan, progress: Callable[[int, int], None] | None = None)
             start = time.perf_counter()
             som.fit(X)
             train = time.perf_counter() - start
-            bmus = median_seconds(lambda s=som, x=X: s.predict(x), repeat=3)
+            bmus = median_seconds(partial(som.predict, X), repeat=3)
             row = {"inputs": n, "dim": d, "lattice": side, "train_seconds": train,
                    "bmu_seconds": bmus, "qe": float(som.quantization_error(X))}
             batch = SelfOrganizingMap(side, side, iterations=BATCH_EPOCHS, qe_interval=0,
@@ -394,8 +406,7 @@ def scaling(plan: BenchPlan, progress: Callable[[int, int], None] | None = None)
                 ms = minisom_online(X, side, side, plan.scaling_iterations, 0)
                 row["minisom_train_seconds"] = time.perf_counter() - start
                 # MiniSom's own vectorised path to all BMUs (as in its quantization()).
-                row["minisom_bmu_seconds"] = median_seconds(
-                    lambda m=ms, x=X: np.argmin(m._distance_from_weights(x), axis=1), 1)
+                row["minisom_bmu_seconds"] = median_seconds(partial(_minisom_bmus, ms, X), 1)
                 row["minisom_qe"] = float(ms.quantization_error(X))
                 row["train_ratio"] = row["minisom_train_seconds"] / train
                 row["bmu_ratio"] = row["minisom_bmu_seconds"] / bmus

@@ -13,10 +13,13 @@ import time
 from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
+from typing import Any, Literal
 
 import numpy as np
 
+from ..core.contextual import DomainMode
 from ..core.encoding import task_inputs
 from ..core.model import SOCM
 from ..core.scenario import as_scenario
@@ -31,7 +34,7 @@ PAPER = {"lattice": [8, 8], "iterations": 2000, "train_seconds": 21.204,
 
 #: The three generalization tests (Figs. 6-8): name, query, caption, and the
 #: paper's robot and nearest task.
-PAPER_TESTS = (
+PAPER_TESTS: tuple[tuple[str, dict[str, Any], str, str, str], ...] = (
     ("learned", {"task": "Door"}, 'learned task "Opening a door"', "Robot #2", "Door"),
     ("symbol_only", {"symbol": "Stairs"}, 'symbol only: "Climbing stairs"', "Robot #2",
      "Stairs"),
@@ -81,12 +84,13 @@ def _first_iteration_bmus(model: SOCM) -> np.ndarray:
     som = model.map_
     X = task_inputs(model.scenario_)
     weights, order = som.initial_state(*X.shape)
-    first = type(som)(*weights.shape[:2], iterations=1, sigma0=som.sigma0, eta0=som.eta0,
+    rows, cols = weights.shape[:2]
+    first = type(som)(rows, cols, iterations=1, sigma0=som.sigma0, eta0=som.eta0,
                       qe_interval=0).fit(X, initial_weights=weights, order=order[:1])
     return first.predict(X)
 
 
-def run_reproduction(seed: int = 0, seeds: int = 100, domains: str = "unit",
+def run_reproduction(seed: int = 0, seeds: int = 100, domains: DomainMode = "unit",
                      progress: Callable[[int, int], None] | None = None) -> Reproduction:
     """Train on the paper's scenario, run the three tests, and count answers over seeds.
 
@@ -111,7 +115,7 @@ def run_reproduction(seed: int = 0, seeds: int = 100, domains: str = "unit",
             "feasible": a.feasible,
             "missing": a.missing,
             "allocation_seconds": median_seconds(
-                lambda q=query: model.allocate(**q, method="domain"), 200),
+                partial(model.allocate, **query, method="domain"), 200),
             "paper_robot": paper_robot,
             "paper_nearest_task": paper_task,
         })
@@ -125,9 +129,10 @@ def run_reproduction(seed: int = 0, seeds: int = 100, domains: str = "unit",
 def _stability(scenario, seed_range: range, progress) -> dict:
     """For the paper's rule in each domain mode, and for the associative method: how
     often each robot and nearest task came out in each test."""
-    rules = ("unit", "task", "associative")
-    counts = {rule: {name: {"robot": Counter(), "nearest_task": Counter()}
-                     for name, *_ in PAPER_TESTS} for rule in rules}
+    rules: tuple[Literal["unit", "task", "associative"], ...] = ("unit", "task", "associative")
+    counts: dict[str, dict[str, dict[str, Counter[str | None]]]] = {
+        rule: {name: {"robot": Counter(), "nearest_task": Counter()} for name, *_ in PAPER_TESTS}
+        for rule in rules}
     for done, s in enumerate(seed_range, 1):
         fitted = SOCM(random_state=s).fit(scenario)
         for rule in rules:

@@ -121,7 +121,7 @@ def _query_names(route: APIRoute) -> dict[str, bool]:
             names.update((p.alias, _takes_many(p.field_info.annotation))
                          for p in dependant.query_params)
             todo.extend(dependant.dependencies)
-        route._socm_query_names = names
+        vars(route)["_socm_query_names"] = names  # our cache, in the route's namespace
     return names
 
 
@@ -167,11 +167,15 @@ def error_response(exc: InputError, headers: dict | None = None,
     return JSONResponse(exc.to_dict(), status_code=status, headers=headers)
 
 
-async def _input_error(request: Request, exc: InputError) -> JSONResponse:
+# The handlers take any Exception, as Starlette calls them; each is registered for one kind.
+
+async def _input_error(request: Request, exc: Exception) -> JSONResponse:
+    assert isinstance(exc, InputError)
     return error_response(exc)
 
 
-async def _validation_error(request: Request, exc: RequestValidationError) -> JSONResponse:
+async def _validation_error(request: Request, exc: Exception) -> JSONResponse:
+    assert isinstance(exc, RequestValidationError)
     first = exc.errors()[0]
     # drop pydantic's names of union branches ("list[constrained-str]") from the place
     loc = [p for p in first.get("loc", ()) if isinstance(p, int) or (
@@ -180,15 +184,16 @@ async def _validation_error(request: Request, exc: RequestValidationError) -> JS
     return error_response(from_pydantic(first, loc), status=422)
 
 
-async def _http_error(request: Request, exc: HTTPException) -> JSONResponse:
-    if exc.status_code == 413:
-        return _too_large(exc.detail)
+async def _http_error(request: Request, exc: Exception) -> JSONResponse:
+    assert isinstance(exc, HTTPException)
+    if isinstance(exc, _TooLarge):
+        return _too_large(exc.limit)
     if exc.status_code == 405:
         # Allow: every method of the path (Starlette names only its first route's)
         allowed = sorted({m for route in request.app.routes
                           if isinstance(route, APIRoute)
                           and route.matches(request.scope)[0] != Match.NONE
-                          for m in route.methods})
+                          for m in route.methods or ()})
         return error_response(InputError(f"{request.method} is not allowed on this path",
                                          ("method",), code="method_not_allowed"),
                               {"Allow": ", ".join(allowed)})
@@ -219,10 +224,18 @@ class _BodyLimit:
             message = await receive()
             seen += len(message.get("body", b""))
             if seen > limit:  # FastAPI passes an HTTPException from the body through
-                raise HTTPException(413, limit)
+                raise _TooLarge(limit)
             return message
 
         await self.app(scope, counted, send)
+
+
+class _TooLarge(HTTPException):
+    """A streamed body past ``limit`` bytes (raised while the body is read)."""
+
+    def __init__(self, limit: int) -> None:
+        super().__init__(413)
+        self.limit = limit
 
 
 def _too_large(limit: int) -> JSONResponse:

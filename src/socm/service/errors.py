@@ -28,5 +28,5 @@ def from_pydantic(error: Mapping[str, Any], loc: Sequence[str | int],
     message = error.get("msg", "invalid input")
     message = message[:1].lower() + message[1:] + (f" ({about})" if about else "")
     kind = error.get("type", "")  # pydantic's, or one of the core's codes (a validator's)
-    return InputError(message, loc, code=CODES.get(kind, kind if kind in CORE_CODES
+    return InputError(message, tuple(loc), code=CODES.get(kind, kind if kind in CORE_CODES
                                                    else "wrong_type"))

@@ -37,9 +37,9 @@ def open_store(settings: Settings, say: Callable[[str], None] = print) -> FleetS
     if token is not None:
         say("socm: a new database: its admin token, shown this once:")
         say(token)
-    if settings.planner is not None and settings.planner != store.fleet.planner_name:
-        store.write(lambda fleet, now: (None, fleet.use_planner(settings.planner, now,
-                                                                by="socm serve")))
+    planner = settings.planner
+    if planner is not None and planner != store.fleet.planner_name:
+        store.write(lambda fleet, now: (None, fleet.use_planner(planner, now, by="socm serve")))
     say(f"socm: planner {store.fleet.planner_name}")
     return store
 

@@ -8,13 +8,13 @@ follow Open-RMF's task and robot states where they overlap.
 
 from __future__ import annotations
 
-from typing import Annotated, Literal
+from typing import Annotated, Literal, get_args
 
 from pydantic import BaseModel, ConfigDict, Field
 
 from ..core.allocation import POLICIES
 from ..core.query import Query
-from ..fleet import ROBOT_STATUSES, TASK_STATUSES, Event, RobotState, TaskState
+from ..fleet import Event, RobotState, RobotStatus, TaskState, TaskStatus
 from ..fleet.state import MAX_DURATION
 
 __all__ = ["ErrorOut", "EventOut", "FailIn", "ModelOut", "PlannerIn", "PlannerOut", "RobotIn",
@@ -27,9 +27,11 @@ Weight = Annotated[float, Field(ge=0, le=1)]
 # Weights are checked by the core (socm.core.names), with its codes and locations.
 FeatureSet = (Annotated[list[Name], Field(max_length=MAX_FEATURES)]
               | Annotated[dict[Name, float], Field(max_length=MAX_FEATURES)])
-RobotStatus = Literal[ROBOT_STATUSES]
-TaskStatus = Literal[TASK_STATUSES]
 Millis = Annotated[int, Field(ge=0, le=2**53)]
+#: A task's policy: the core's POLICIES, as a type (checked against them at import).
+Policy = Literal["allocate", "refuse", "coalition"]
+if get_args(Policy) != POLICIES:
+    raise RuntimeError(f"schemas.Policy {get_args(Policy)} differs from POLICIES {POLICIES}")
 
 
 class _In(BaseModel):
@@ -64,7 +66,7 @@ class QueryIn(_In):
     symbol: Name | None = None
     requires: FeatureSet | None = None
     cue: FeatureSet | None = None
-    policy: Literal[POLICIES] = "allocate"  # type: ignore[valid-type]
+    policy: Policy = "allocate"
 
     def query(self) -> Query:
         return Query.of(task=self.task, symbol=self.symbol, requires=self.requires,

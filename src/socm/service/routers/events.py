@@ -85,15 +85,17 @@ async def socket_events(websocket: WebSocket, after: int = 0):
     store = websocket.app.state.store
     await websocket.accept()
     try:
-        token = websocket.headers.get("authorization", "").removeprefix("Bearer ").strip()
+        token: str | None = (websocket.headers.get("authorization", "")
+                             .removeprefix("Bearer ").strip())
         if not token:
             try:
                 first = await websocket.receive_json()
             except (KeyError, ValueError):  # a binary frame, or text that is not JSON
                 raise InputError('the first message is {"token": "..."}', ("message",),
                                  code="malformed_request") from None
-            token = first.get("token") if isinstance(first, dict) else None
-        await store.run(store.principal, token if isinstance(token, str) else None)
+            sent = first.get("token") if isinstance(first, dict) else None
+            token = sent if isinstance(sent, str) else None
+        await store.run(store.principal, token)
         start = min(max(0, after), MAX_SEQ)  # (SQLite's integers end at 2**63)
         async for batch in _follow(store, start, True, websocket.app.state.stopping):
             for event in batch:
