@@ -6,6 +6,8 @@ from pathlib import Path
 
 import pytest
 
+import socm
+
 
 @pytest.fixture
 def cwd(tmp_path, monkeypatch) -> Path:
@@ -13,3 +15,21 @@ def cwd(tmp_path, monkeypatch) -> Path:
     monkeypatch.chdir(tmp_path)
     monkeypatch.delenv("SOCM_DEBUG", raising=False)
     return tmp_path
+
+
+@pytest.fixture(scope="session")
+def paper() -> socm.SOCM:
+    """The paper's model: the paper scenario, seed 0, the default parameters.
+
+    Shared by every test that asks for it: use it, never change it (``with_robots``
+    and its kind return a new model; ``set_params`` or ``fit`` would not).
+    """
+    return socm.SOCM(random_state=0).fit("paper")
+
+
+@pytest.fixture(scope="session")
+def paper_file(paper, tmp_path_factory) -> Path:
+    """:func:`paper` saved to a file of its own, to read, never to write."""
+    path = tmp_path_factory.mktemp("paper") / "paper.npz"
+    paper.save(path)
+    return path

@@ -104,6 +104,7 @@ def _loaded(code: str, modules: tuple[str, ...]) -> list[str]:
     return done.stdout.split()
 
 
+@pytest.mark.slow
 def test_import_socm_loads_the_core_only():
     assert _loaded("import socm", HEAVY) == []
     # ... and they do load when a feature needs them: numba with the first map.
@@ -111,6 +112,7 @@ def test_import_socm_loads_the_core_only():
                    ("numba", "matplotlib")) == ["numba"]
 
 
+@pytest.mark.slow
 def test_the_service_s_store_imports_without_the_http_stack():
     """A transport of its own (MQTT) can use the store, its settings and tables alone."""
     http = ("fastapi", "starlette", "uvicorn")

@@ -35,13 +35,6 @@ def strict(text: str):
     return json.loads(text, parse_constant=refuse)
 
 
-@pytest.fixture(scope="module")
-def paper_model(tmp_path_factory) -> Path:
-    path = tmp_path_factory.mktemp("m") / "paper.npz"
-    socm.SOCM(random_state=0).fit("paper").save(path)
-    return path
-
-
 # -- 1, 2: bombs and deep nesting --------------------------------------------------------
 def _alias_bomb(levels: int = 9, width: int = 9) -> str:
     lines = [f"a0: &a0 [{', '.join(['x'] * width)}]"]
@@ -51,10 +44,10 @@ def _alias_bomb(levels: int = 9, width: int = 9) -> str:
 
 
 @pytest.mark.parametrize("command", ["validate", "dispatch"])
-def test_an_alias_bomb_is_refused_before_it_expands(cwd, capsys, paper_model, command):
+def test_an_alias_bomb_is_refused_before_it_expands(cwd, capsys, paper_file, command):
     (cwd / "bomb.yaml").write_text(_alias_bomb())
     args = ["validate", "bomb.yaml"] if command == "validate" else [
-        "dispatch", paper_model, "bomb.yaml"]
+        "dispatch", paper_file, "bomb.yaml"]
     code, out, err = run(capsys, *args)
     assert (code, out) == (2, "")
     assert error_line(err) == ("socm: error: bomb.yaml: more than 5,000,000 values once its "
@@ -76,9 +69,9 @@ def test_aliases_within_the_bound_still_work(cwd):
     ("block.yaml", "".join(f"{'  ' * i}k{i}:\n" for i in range(40)) + "  " * 40 + "v: 1\n"),
 ])
 @pytest.mark.parametrize("command", ["validate", "dispatch"])
-def test_deep_nesting_is_bad_input(cwd, capsys, paper_model, name, text, command):
+def test_deep_nesting_is_bad_input(cwd, capsys, paper_file, name, text, command):
     (cwd / name).write_text(text)
-    args = ["validate", name] if command == "validate" else ["dispatch", paper_model, name]
+    args = ["validate", name] if command == "validate" else ["dispatch", paper_file, name]
     code, out, err = run(capsys, *args)
     assert (code, out) == (2, "")
     assert error_line(err) == f"socm: error: {name}: nested deeper than 32 levels"
@@ -153,13 +146,14 @@ def _run_read_only(tmp_path: Path, args: list[str], writable_tmp: bool = True):
     return subprocess.run(command, capture_output=True, text=True, env=env, cwd=tmp_path)
 
 
-def test_a_read_only_install_caches_compiled_code_in_a_private_place(tmp_path):
+@pytest.mark.slow
+def test_a_read_only_install_caches_compiled_code_in_a_private_place(tmp_path, paper_file):
     done = _run_read_only(tmp_path, ["--help"])
     assert done.returncode == 0, done.stderr
     assert "Task allocation" in done.stdout and done.stderr == ""
     work = tmp_path / "w"
     work.mkdir()
-    socm.SOCM(random_state=0).fit("paper").save(work / "m.npz")
+    shutil.copy(paper_file, work / "m.npz")
     done = _run_read_only(work, ["allocate", work / "m.npz", "--task", "Door", "--json"])
     assert done.returncode == 0, done.stderr
     assert done.stderr == ""
@@ -169,8 +163,9 @@ def test_a_read_only_install_caches_compiled_code_in_a_private_place(tmp_path):
     assert cache.stat().st_mode & 0o077 == 0  # private: numba's cache files are unpickled
 
 
-def test_with_nowhere_to_write_it_compiles_every_time_and_says_so_once(tmp_path):
-    socm.SOCM(random_state=0).fit("paper").save(tmp_path / "m.npz")
+@pytest.mark.slow
+def test_with_nowhere_to_write_it_compiles_every_time_and_says_so_once(tmp_path, paper_file):
+    shutil.copy(paper_file, tmp_path / "m.npz")
     done = _run_read_only(tmp_path, ["allocate", tmp_path / "m.npz", "--task", "Door"],
                           writable_tmp=False)
     assert done.returncode == 0, done.stderr
@@ -181,6 +176,7 @@ def test_with_nowhere_to_write_it_compiles_every_time_and_says_so_once(tmp_path)
 
 
 # -- 4: outputs and signals --------------------------------------------------------------
+@pytest.mark.slow
 @pytest.mark.parametrize("command", ["reproduce", "bench"])
 def test_an_unwritable_output_directory_is_refused_before_any_work(tmp_path, command):
     out = tmp_path / "out"
@@ -205,6 +201,7 @@ def test_an_unwritable_output_directory_is_refused_before_any_work(tmp_path, com
     assert listing(tmp_path) == ["out"]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("stage", ["training", "writing"])
 @pytest.mark.parametrize(("signum", "code", "line"), [(signal.SIGTERM, 143, "terminated"),
                                                       (signal.SIGINT, 130, "interrupted")])
@@ -326,10 +323,8 @@ def _params(src: Path, **changes) -> np.ndarray:
 
 
 @pytest.fixture(scope="module")
-def files(tmp_path_factory):
-    folder = tmp_path_factory.mktemp("files")
-    single, ens = folder / "m.npz", folder / "e.npz"
-    socm.SOCM(random_state=0).fit("paper").save(single)
+def files(tmp_path_factory, paper_file):
+    single, ens = paper_file, tmp_path_factory.mktemp("files") / "e.npz"
     socm.Ensemble(3, bootstrap=True, random_state=0).fit("paper").save(ens)
     return single, ens
 
@@ -551,10 +546,11 @@ def test_a_weight_is_an_amount_and_every_part_agrees():
 
 
 # -- 13: figures that do not contradict themselves ---------------------------------------
-def test_show_names_the_domain_and_the_choice_when_they_differ(cwd, capsys, monkeypatch):
+@pytest.mark.slow
+def test_show_names_the_domain_and_the_choice_when_they_differ(cwd, capsys, monkeypatch, paper):
     from socm import plots as plotting
 
-    model = socm.SOCM(random_state=0).fit("paper")
+    model = paper
     model.save(cwd / "m.npz")
     rows, cols = model.lattice_shape
     titles = []
@@ -577,11 +573,10 @@ def test_show_names_the_domain_and_the_choice_when_they_differ(cwd, capsys, monk
     assert titles[-1].endswith(f"query BMU {bmu} in {owner}'s domain")
 
 
-def test_the_query_mark_does_not_hide_the_unit_label_and_na_is_written():
+def test_the_query_mark_does_not_hide_the_unit_label_and_na_is_written(paper):
     from socm import plots as plotting
 
-    model = socm.SOCM(random_state=0).fit("paper")
-    fig = plotting.domains_figure(model, query_bmu=(3, 0))
+    fig = plotting.domains_figure(paper, query_bmu=(3, 0))
     ax = fig.axes[0]
     mark = next(a for a in ax.get_lines() if a.get_gid() == "query-bmu")
     assert all(t.get_zorder() > mark.get_zorder() for t in ax.texts)

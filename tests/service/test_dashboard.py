@@ -25,6 +25,8 @@ from service_helpers import PAPER_ROBOTS, Server
 import socm
 from socm.io.generate import generate_scenario
 
+pytestmark = [pytest.mark.browser, pytest.mark.slow]
+
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 CHROMIUM_FLAGS = ["--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
                   "--disable-background-networking", "--disable-component-update",
@@ -50,10 +52,8 @@ def browser():
 
 
 @pytest.fixture
-def served(tmp_path):
-    model = tmp_path / "paper.npz"
-    socm.SOCM(random_state=0).fit("paper").save(model)
-    server = Server(model, f"sqlite:///{tmp_path / 'fleet.db'}", tmp_path).start()
+def served(tmp_path, paper_file):
+    server = Server(paper_file, f"sqlite:///{tmp_path / 'fleet.db'}", tmp_path).start()
     http = httpx.Client(base_url=server.url, headers={"Authorization": f"Bearer {server.token}"})
     for name in PAPER_ROBOTS:
         assert http.put(f"/robots/{quote(name)}/state", json={"status": "idle"}).status_code == 200

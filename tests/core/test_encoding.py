@@ -64,7 +64,7 @@ TABLE_II = np.array([
 
 
 @pytest.fixture(scope="module")
-def paper():
+def scenario():
     return socm.load_scenario("paper")
 
 
@@ -77,25 +77,25 @@ def tiny_scenario(requires, capabilities=None):
     })
 
 
-def test_paper_scenario_is_tables_i_and_ii(paper):
-    assert paper.feature_names == FEATURES
-    assert paper.task_ids == TASKS
-    assert paper.robot_names == ROBOTS
-    assert_array_equal(requirement_matrix(paper), TABLE_I)
-    assert_array_equal(capability_matrix(paper), TABLE_II)
+def test_paper_scenario_is_tables_i_and_ii(scenario):
+    assert scenario.feature_names == FEATURES
+    assert scenario.task_ids == TASKS
+    assert scenario.robot_names == ROBOTS
+    assert_array_equal(requirement_matrix(scenario), TABLE_I)
+    assert_array_equal(capability_matrix(scenario), TABLE_II)
     # Obs of eq. 1: 10 tasks x 13 features; Table I holds 66 ones.
     assert TABLE_I.size == 130
     assert TABLE_I.sum() == 66
 
 
-def test_task_inputs_shape_and_unit_length(paper):
-    X = task_inputs(paper)
+def test_task_inputs_shape_and_unit_length(scenario):
+    X = task_inputs(scenario)
     assert X.shape == (10, 23)
     assert_allclose(np.linalg.norm(X, axis=1), np.ones(10), rtol=1e-15)
 
 
-def test_task_inputs_symbol_part_is_scaled_identity(paper):
-    X = task_inputs(paper)
+def test_task_inputs_symbol_part_is_scaled_identity(scenario):
+    X = task_inputs(scenario)
     counts = TABLE_I.sum(axis=1)  # features required by each task
     assert_array_equal(counts, [7, 5, 7, 4, 6, 5, 9, 9, 6, 8])
     scale = 1 / np.sqrt(1 + counts)
@@ -103,15 +103,15 @@ def test_task_inputs_symbol_part_is_scaled_identity(paper):
     assert np.count_nonzero(X[:, :10]) == 10
 
 
-def test_task_inputs_attribute_part_is_table_i(paper):
-    X = task_inputs(paper)
+def test_task_inputs_attribute_part_is_table_i(scenario):
+    X = task_inputs(scenario)
     scale = 1 / np.sqrt(1 + TABLE_I.sum(axis=1))
     assert_allclose(X[:, 10:], TABLE_I * scale[:, None], rtol=1e-15, atol=0)
     assert_array_equal(X[:, 10:] > 0, TABLE_I > 0)
 
 
-def test_door_row_exactly(paper):
-    door = task_inputs(paper)[0]
+def test_door_row_exactly(scenario):
+    door = task_inputs(scenario)[0]
     v = 1 / math.sqrt(8)  # symbol + 7 required features
     expected = np.zeros(23)
     expected[0] = v
@@ -121,8 +121,8 @@ def test_door_row_exactly(paper):
     assert np.flatnonzero(door).tolist() == [0, 10, 11, 12, 14, 15, 17, 20]
 
 
-def test_robot_inputs(paper):
-    R = robot_inputs(paper)
+def test_robot_inputs(scenario):
+    R = robot_inputs(scenario)
     assert R.shape == (3, 23)
     assert_array_equal(R[:, :10], np.zeros((3, 10)))  # zero symbol code (section II.D)
     assert_allclose(np.linalg.norm(R, axis=1), np.ones(3), rtol=1e-15)
@@ -134,25 +134,25 @@ def test_robot_inputs(paper):
     assert_allclose(R[2, [11, 16, 18, 21]], [0.5] * 4, rtol=1e-15)
 
 
-def test_symbol_code(paper):
-    x = symbol_code(paper, "Stairs")
+def test_symbol_code(scenario):
+    x = symbol_code(scenario, "Stairs")
     expected = np.zeros(23)
     expected[4] = 1.0
     assert_array_equal(x, expected)
-    assert_array_equal(symbol_code(paper, "Fire-ex"), np.eye(23)[9])
+    assert_array_equal(symbol_code(scenario, "Fire-ex"), np.eye(23)[9])
 
 
-def test_task_index(paper):
-    assert [task_index(paper, t) for t in TASKS] == list(range(10))
+def test_task_index(scenario):
+    assert [task_index(scenario, t) for t in TASKS] == list(range(10))
 
 
-def test_attribute_code_and_requirement_weights(paper):
-    w = requirement_weights(paper, ["Fast", "Battery >3h", "Aquatic"])
+def test_attribute_code_and_requirement_weights(scenario):
+    w = requirement_weights(scenario, ["Fast", "Battery >3h", "Aquatic"])
     assert w == {"Fast": 1.0, "Battery >3h": 1.0, "Aquatic": 1.0}
-    code = attribute_code(paper, w)
+    code = attribute_code(scenario, w)
     assert_array_equal(np.flatnonzero(code), [8, 9, 11])
     assert_array_equal(code[[8, 9, 11]], [1.0, 1.0, 1.0])
-    assert requirement_weights(paper, {" Camera ": 0.25}) == {"Camera": 0.25}
+    assert requirement_weights(scenario, {" Camera ": 0.25}) == {"Camera": 0.25}
 
 
 def test_normalize_rows_by_hand():
@@ -213,56 +213,51 @@ def test_weighted_requirements_give_weighted_attribute_code():
 
 
 @pytest.mark.parametrize("bad", [0, 0.0, 1.5, -0.2, float("nan"), "1", True, np.bool_(True)])
-def test_query_weights_outside_unit_interval_are_rejected(paper, bad):
+def test_query_weights_outside_unit_interval_are_rejected(scenario, bad):
     with pytest.raises(socm.InputError, match="weight of 'Camera' must be (a number )?in "
                                               "\\(0, 1\\]"):
-        requirement_weights(paper, {"Camera": bad})
+        requirement_weights(scenario, {"Camera": bad})
 
 
-def test_empty_requirements_are_rejected(paper):
+def test_empty_requirements_are_rejected(scenario):
     with pytest.raises(socm.InputError, match="must name at least one feature"):
-        requirement_weights(paper, [])
+        requirement_weights(scenario, [])
 
 
-def test_unknown_feature_suggests_the_closest(paper):
+def test_unknown_feature_suggests_the_closest(scenario):
     with pytest.raises(socm.InputError,
                        match="unknown feature 'Camra' \\(did you mean 'Camera'\\?\\)"):
-        requirement_weights(paper, ["Camra"])
+        requirement_weights(scenario, ["Camra"])
     with pytest.raises(socm.InputError, match="did you mean 'Battery >3h'"):
-        requirement_weights(paper, {"Batery >3h": 1.0})
+        requirement_weights(scenario, {"Batery >3h": 1.0})
     # Case only: still suggested.
     with pytest.raises(socm.InputError, match="did you mean 'Fast'"):
-        requirement_weights(paper, ["fast"])
+        requirement_weights(scenario, ["fast"])
 
 
-def test_unknown_task_suggests_the_closest(paper):
+def test_unknown_task_suggests_the_closest(scenario):
     with pytest.raises(socm.InputError, match="unknown task 'Dor' \\(did you mean 'Door'\\?\\)"):
-        task_index(paper, "Dor")
+        task_index(scenario, "Dor")
     with pytest.raises(socm.InputError, match="did you mean 'Stairs'"):
-        symbol_code(paper, "Stiars")
+        symbol_code(scenario, "Stiars")
     with pytest.raises(socm.InputError) as info:
-        task_index(paper, "Zzzzzz")
+        task_index(scenario, "Zzzzzz")
     assert "did you mean" not in str(info.value)
     assert "known tasks: Door, PU, PD" in str(info.value)
 
 
-@pytest.fixture(scope="module")
-def model():
-    return socm.SOCM(random_state=0).fit("paper")
-
-
-def test_queries_with_unknown_names_raise_input_error(model):
+def test_queries_with_unknown_names_raise_input_error(paper):
     with pytest.raises(socm.InputError,
                        match="unknown feature 'Aquatik' \\(did you mean 'Aquatic'"):
-        model.allocate(requires=["Fast", "Aquatik"])
+        paper.allocate(requires=["Fast", "Aquatik"])
     with pytest.raises(socm.InputError, match="unknown task 'Fire_D' \\(did you mean 'Fire-D'"):
-        model.allocate(task="Fire_D")
+        paper.allocate(task="Fire_D")
     with pytest.raises(socm.InputError, match="unknown task 'floatt' \\(did you mean 'Float'"):
-        model.allocate(symbol="floatt")
+        paper.allocate(symbol="floatt")
     with pytest.raises(socm.InputError, match="did you mean 'Door'"):
-        model.allocate_many(task=["PU", "Doors"])
+        paper.allocate_many(task=["PU", "Doors"])
     with pytest.raises(socm.InputError, match="did you mean 'Small'"):
-        model.allocate_many(requires=[["Smal"]])
+        paper.allocate_many(requires=[["Smal"]])
 
 
 def requirement_weights(scenario, requires) -> dict:

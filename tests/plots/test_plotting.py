@@ -17,8 +17,8 @@ from socm.plots import lattice
 
 
 @pytest.fixture(scope="module")
-def model() -> socm.SOCM:
-    return socm.SOCM(random_state=0).fit("paper")
+def model(paper) -> socm.SOCM:
+    return paper  # the shared paper model (conftest.py), by the name used here
 
 
 def long_named(tasks: int, robots: int, seed: int = 0) -> socm.Scenario:
@@ -292,6 +292,7 @@ def test_paper_figures_keep_their_size_and_have_no_key(model):
         assert _texts_outside(fig) == []
 
 
+@pytest.mark.slow
 def test_big_map_names_each_task_once_not_each_unit(big, big_domains):
     fig, ax = big_domains, _ax(big_domains)
     assert len(ax.texts) < 0.05 * 100 * 100
@@ -307,6 +308,7 @@ def test_big_map_names_each_task_once_not_each_unit(big, big_domains):
     _assert_apart(fig, ax.texts)
 
 
+@pytest.mark.slow
 def test_big_map_fits_in_the_figure_with_legend_and_key(big, big_domains):
     fig, ax = big_domains, _ax(big_domains)
     assert _texts_outside(fig) == []
@@ -341,6 +343,7 @@ def test_long_ids_on_a_small_map_are_named_or_keyed():
     _assert_apart(fig, _ax(fig).texts)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("shape", [(1, 50), (50, 1), (3, 40)])
 def test_strip_lattices(shape):
     rows, cols = shape
@@ -363,6 +366,7 @@ def test_strip_lattices(shape):
     assert (width > 2 * height) if cols > rows else (height > width)
 
 
+@pytest.mark.slow
 def test_big_feature_map_shades_bmus_and_keys_the_tasks(big):
     fig = plotting.feature_map_figure(big.task_bmus_, big.lattice_shape, big.scenario_.task_ids)
     ax = _ax(fig)
@@ -380,6 +384,7 @@ def test_big_feature_map_shades_bmus_and_keys_the_tasks(big):
     _assert_apart(fig, ax.texts)
 
 
+@pytest.mark.slow
 def test_ticks_thin_out_on_a_big_lattice(big_domains):
     ticks = _ax(big_domains).get_xticks()
     assert ticks[0] == 0 and 5 <= len(ticks) <= 25
@@ -387,6 +392,7 @@ def test_ticks_thin_out_on_a_big_lattice(big_domains):
 
 
 # -- saving -----------------------------------------------------------------------------
+@pytest.mark.slow
 @pytest.mark.parametrize("make", [
     lambda m: plotting.domains_figure(m, query_bmu=(3, 0)),
     lambda m: plotting.qe_figure(m.map_.qe_history_, m.map_.qe_interval, m.iterations),

@@ -123,6 +123,7 @@ def test_a_task_nobody_can_do_is_flagged_by_every_method():
         assert res[method]["infeasible_flagged"]["mean"] == 1.0, method
 
 
+@pytest.mark.slow
 def test_bench_quick_json_and_files(tmp_path, capsys):
     out = tmp_path / "bench"
     assert main(["bench", "--quick", "--out", str(out), "--json"]) == 0

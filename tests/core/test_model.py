@@ -26,8 +26,8 @@ NOVEL = ["Fast", "Battery >3h", "Aquatic"]  # the paper's third test
 
 
 @pytest.fixture(scope="module")
-def model():
-    return socm.SOCM(random_state=0).fit("paper")
+def model(paper):
+    return paper  # the shared paper model (conftest.py), by the name used here
 
 
 def tiny():
@@ -69,7 +69,7 @@ def test_contextual_map_and_domains_by_hand(model):
     assert set(model.domains_.tolist()) == {0, 1, 2}  # every robot has a domain
 
 
-def test_task_domains_give_whole_clusters_to_one_robot():
+def test_task_domains_give_whole_clusters_to_one_robot(model):
     m = socm.SOCM(random_state=0, domains="task").fit("paper")
     R = robot_inputs(m.scenario_)
     W = m.map_.codebook_
@@ -78,7 +78,7 @@ def test_task_domains_give_whole_clusters_to_one_robot():
         nearest = int(np.argmin(np.linalg.norm(W[m.task_bmus_[t]] - R, axis=1)))
         assert owners == {nearest}, TASKS[t]
     # Same map as "unit" mode; only the domains are decided differently.
-    unit = socm.SOCM(random_state=0).fit("paper")
+    unit = model
     assert np.array_equal(m.map_.weights_, unit.map_.weights_)
     assert_array_equal(m.labels_, unit.labels_)
 
@@ -583,8 +583,8 @@ def test_estimator_conventions():
         assert isinstance(info.value, ValueError)  # what code written before 0.2 caught
 
 
-def test_one_protocol_for_a_map_and_an_ensemble():
-    single = socm.SOCM(random_state=0).fit("paper")
+def test_one_protocol_for_a_map_and_an_ensemble(paper):
+    single = paper
     ensemble = socm.Ensemble(3, random_state=0).fit("paper")
     for model in (single, ensemble):
         assert isinstance(model, socm.Allocator)

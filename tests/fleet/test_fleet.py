@@ -16,11 +16,6 @@ PAPER_ROBOTS = {
 }
 
 
-@pytest.fixture(scope="module")
-def paper() -> SOCM:
-    return SOCM(random_state=0).fit("paper")
-
-
 def online(model, timeout=30.0, names=PAPER_ROBOTS) -> tuple[Fleet, list[Event]]:
     fleet = Fleet(model, heartbeat_timeout=timeout)
     events = []

@@ -195,9 +195,9 @@ def test_file_round_trip_and_bytes(tmp_path, paper32):
     assert back.bootstrap and [list(s) for s in back.samples_] == [list(s) for s in boot.samples_]
 
 
-def test_each_kind_of_model_loads_as_itself(tmp_path, paper32):
+def test_each_kind_of_model_loads_as_itself(tmp_path, paper32, paper):
     paper32.save(tmp_path / "e.npz")
-    SOCM(random_state=0).fit("paper").save(tmp_path / "m.npz")
+    paper.save(tmp_path / "m.npz")
     assert isinstance(load_model(tmp_path / "m.npz"), SOCM)
     with pytest.raises(ModelFileError, match=r"e\.npz: holds an ensemble of maps; read it with "
                        r"socm\.Ensemble\.load or socm\.load_model"):
@@ -230,6 +230,7 @@ def test_an_unfitted_ensemble_says_so():
         Ensemble(2).allocate(task="Door")
 
 
+@pytest.mark.slow
 def test_dask_cluster_gives_the_local_result():
     distributed = pytest.importorskip("distributed")
     with distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=True,

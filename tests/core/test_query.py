@@ -10,14 +10,13 @@ import numpy as np
 import pytest
 from cli_helpers import error_line, run
 
-import socm
 from socm import InputError, Query
 from socm.io.tasks import validate_tasks
 
 
 @pytest.fixture(scope="module")
-def model():
-    return socm.SOCM(random_state=0).fit("paper")
+def model(paper):
+    return paper  # the shared paper model (conftest.py), by the name used here
 
 
 def test_the_kinds_and_their_forms():

@@ -18,17 +18,11 @@ import pytest
 from cli_helpers import run
 from service_helpers import PAPER_ROBOTS, Clock, Postgres, Server, check_no_double_dispatch
 
-import socm
 from socm.client import FleetClient
 
+pytestmark = pytest.mark.slow  # every test starts socm serve in a subprocess
+
 TASKS = ["Door", "PU", "PD", "Fire-D", "Stairs", "R-S", "PTR", "PTW", "Float", "Fire-ex"]
-
-
-@pytest.fixture(scope="module")
-def paper_file(tmp_path_factory):
-    path = tmp_path_factory.mktemp("model") / "paper.npz"
-    socm.SOCM(random_state=0).fit("paper").save(path)
-    return path
 
 
 def quoted(name: str) -> str:
@@ -237,6 +231,7 @@ def postgres():
     pg.stop()
 
 
+@pytest.mark.postgres
 def test_two_processes_on_postgresql_never_dispatch_a_robot_twice(tmp_path, paper_file,
                                                                   postgres):
     pg, url = postgres
@@ -261,6 +256,7 @@ def test_two_processes_on_postgresql_never_dispatch_a_robot_twice(tmp_path, pape
         second.kill(signal.SIGTERM)
 
 
+@pytest.mark.postgres
 def test_serve_with_two_workers_on_postgresql(tmp_path, paper_file, postgres):
     pg, _ = postgres
     import psycopg
@@ -293,6 +289,7 @@ def test_serve_refuses_a_planner_of_static_instances_in_one_line(tmp_path, paper
     assert len(done.stderr.splitlines()) == 1 and not (tmp_path / "fleet.db").exists()
 
 
+@pytest.mark.postgres
 def test_any_request_id_finds_its_task_late_on_postgresql(paper_file, postgres, monkeypatch):
     """PostgreSQL's text takes no NUL: the requests table keys ids by their hash, so any
     id a client may send is kept, and a retry after its task left memory finds it."""

@@ -101,6 +101,7 @@ def test_check_estimator_passes():
         assert name in passed
 
 
+@pytest.mark.slow
 def test_importing_socm_does_not_import_sklearn():
     code = ("import sys, socm, socm.som, socm.model, socm.modelfile; "
             "socm.SelfOrganizingMap(2, 2, iterations=5).fit([[0.0, 1.0], [1.0, 0.0]]); "

@@ -18,8 +18,8 @@ FLEET = [{"name": "Scout", "capabilities": ["Camera", "Fast", "Aquatic"]},
 
 
 @pytest.fixture(scope="module")
-def model():
-    return socm.SOCM(random_state=0).fit("paper")
+def model(paper):
+    return paper  # the shared paper model (conftest.py), by the name used here
 
 
 def _fresh(model, robots):

@@ -34,6 +34,7 @@ def check_schedule(instance: MRTAInstance, result) -> None:
         assert by_task[f"task_{b}"]["start"] >= by_task[f"task_{a}"]["end"] - 1e-9
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("size", [(6, 2, 2), (8, 3, 3)])
 def test_the_milp_schedule_runs_in_the_simulator_to_the_milp_makespan(size):
     for seed in range(3):
@@ -94,6 +95,7 @@ def _strict(text: str) -> dict:
     return json.loads(text, parse_constant=refuse)
 
 
+@pytest.mark.slow
 def test_socm_simulate_prints_one_json_object_and_refuses_bad_input(capsys, tmp_path):
     from cli_helpers import error_line, run
 
@@ -185,6 +187,7 @@ def test_a_poisson_mission_with_failures_completes_every_task_it_can():
         assert all(starts[t.id] >= t.arrival for t in mission.tasks)  # none before it came
 
 
+@pytest.mark.slow
 def test_failures_and_big_teams_at_the_edges():
     # every robot can do every task: after a failure the planner's lost work is won again
     mission = Mission.from_instance(generate_instance(6, 4, 1, seed=1))
@@ -478,6 +481,7 @@ def test_a_task_arriving_as_its_predecessor_ends_is_released_once():
                                                                    ("task_2", 60.0)]
 
 
+@pytest.mark.slow
 def test_socm_simulate_bench_writes_its_tables_and_plots(capsys, tmp_path):
     from cli_helpers import error_line, run
 

@@ -55,11 +55,6 @@ def oracle(requires: dict[str, float]) -> dict[str, float]:
             for robot, caps in TABLE_II.items()}
 
 
-@pytest.fixture(scope="module")
-def paper():
-    return socm.SOCM(random_state=0).fit("paper")
-
-
 def flat(model, bmu) -> int:
     return bmu[0] * model.lattice_shape[1] + bmu[1]
 
@@ -74,6 +69,7 @@ def paper_queries():
             yield {f: float(w) for f, w in zip(combo, rng.integers(1, 11, k) / 10, strict=True)}
 
 
+@pytest.mark.slow
 def test_associative_gives_the_best_covering_robot_where_domain_does_not(paper):
     disagree = []
     n = 0

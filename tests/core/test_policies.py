@@ -31,18 +31,6 @@ ALLOCATION_KEYS = ["robot", "bmu", "nearest_task", "distance", "covered", "missi
                    "team", "uncovered", "nobody_has"]
 
 
-@pytest.fixture(scope="module")
-def paper():
-    return socm.SOCM(random_state=0).fit("paper")
-
-
-@pytest.fixture(scope="module")
-def model_file(paper, tmp_path_factory):
-    path = tmp_path_factory.mktemp("model") / "paper.npz"
-    paper.save(path)
-    return path
-
-
 def lacking(team: list[str], requires: list[str]) -> list[str]:
     """Required features no member has, by Table II."""
     have = set().union(*(TABLE_II[r] for r in team))
@@ -256,16 +244,16 @@ def test_smallest_team_rejects_max_size_0():
 
 
 # -- the command line ----------------------------------------------------------------
-def allocate_json(capsys, model_file, *args: str) -> dict:
-    code, out, err = run(capsys, "allocate", model_file, *args, "--json")
+def allocate_json(capsys, paper_file, *args: str) -> dict:
+    code, out, err = run(capsys, "allocate", paper_file, *args, "--json")
     assert (code, err) == (0, "")
     obj = json.loads(out)
     assert list(obj) == ALLOCATION_KEYS
     return obj
 
 
-def test_cli_defaults(capsys, model_file, paper):
-    obj = allocate_json(capsys, model_file, "--task", "Door")
+def test_cli_defaults(capsys, paper_file, paper):
+    obj = allocate_json(capsys, paper_file, "--task", "Door")
     assert (obj["method"], obj["policy"], obj["team"]) == ("associative", "allocate",
                                                             ["Robot #2"])
     assert obj == paper.allocate(task="Door").to_dict()
@@ -282,8 +270,8 @@ def test_cli_defaults(capsys, model_file, paper):
 @pytest.mark.parametrize("query", [["--task", "Door"], ["--symbol", "Stairs"],
                                    ["--requires", "Fast,Battery >3h=0.5,Aquatic"],
                                    ["--task", "PTR"]], ids=["task", "symbol", "requires", "PTR"])
-def test_cli_options_reach_the_library(capsys, model_file, paper, args, kwargs, query):
-    obj = allocate_json(capsys, model_file, *query, *args)
+def test_cli_options_reach_the_library(capsys, paper_file, paper, args, kwargs, query):
+    obj = allocate_json(capsys, paper_file, *query, *args)
     kind, value = query[0][2:], query[1]
     if kind == "requires":
         value = {"Fast": 1.0, "Battery >3h": 0.5, "Aquatic": 1.0}
@@ -292,18 +280,18 @@ def test_cli_options_reach_the_library(capsys, model_file, paper, args, kwargs, 
     assert obj["policy"] == kwargs.get("policy", "allocate")
 
 
-def test_cli_known_answers(capsys, model_file):
-    obj = allocate_json(capsys, model_file, "--task", "Door", "--policy", "refuse")
+def test_cli_known_answers(capsys, paper_file):
+    obj = allocate_json(capsys, paper_file, "--task", "Door", "--policy", "refuse")
     assert (obj["robot"], obj["team"], obj["uncovered"]) == (None, [], DOOR)
-    obj = allocate_json(capsys, model_file, "--task", "Door", "--policy", "coalition")
+    obj = allocate_json(capsys, paper_file, "--task", "Door", "--policy", "coalition")
     assert (obj["robot"], obj["team"], obj["uncovered"]) == ("Robot #2",
                                                              ["Robot #2", "Robot #1"], [])
-    obj = allocate_json(capsys, model_file, "--task", "Door", "--policy", "coalition",
+    obj = allocate_json(capsys, paper_file, "--task", "Door", "--policy", "coalition",
                         "--max-team", "1")
     assert (obj["team"], obj["uncovered"]) == (["Robot #2"], ["Infrared", "Pan-tilt"])
-    obj = allocate_json(capsys, model_file, "--requires", "Fast", "--method", "domain")
+    obj = allocate_json(capsys, paper_file, "--requires", "Fast", "--method", "domain")
     assert obj["robot"] != "Robot #3"  # the paper's rule; only Robot #3 is Fast
-    obj = allocate_json(capsys, model_file, "--requires", "Fast")
+    obj = allocate_json(capsys, paper_file, "--requires", "Fast")
     assert (obj["robot"], obj["coverage"]) == ("Robot #3", 1.0)
 
 
@@ -321,8 +309,8 @@ def row(out: str, key: str) -> str:
     return " ".join(parts)
 
 
-def test_cli_table_shows_method_policy_team_and_requirements(capsys, model_file, paper):
-    code, out, err = run(capsys, "allocate", model_file, "--task", "Door", "--policy",
+def test_cli_table_shows_method_policy_team_and_requirements(capsys, paper_file, paper):
+    code, out, err = run(capsys, "allocate", paper_file, "--task", "Door", "--policy",
                          "coalition")
     assert (code, err) == (0, "")
     assert out.startswith("allocation of task Door\n")
@@ -337,7 +325,7 @@ def test_cli_table_shows_method_policy_team_and_requirements(capsys, model_file,
     assert row(out, "recalled") == "-"
     assert "nobody has" not in out
 
-    code, out, err = run(capsys, "allocate", model_file, "--task", "Fire-D", "--policy",
+    code, out, err = run(capsys, "allocate", paper_file, "--task", "Fire-D", "--policy",
                          "refuse", "--method", "domain")
     assert (code, err) == (0, "")
     assert row(out, "robot") == "nobody"
@@ -347,12 +335,12 @@ def test_cli_table_shows_method_policy_team_and_requirements(capsys, model_file,
     assert row(out, "uncovered") == ", ".join(FIRE_D)
     assert row(out, "nobody has") == "CO2 detector"
 
-    code, out, err = run(capsys, "allocate", model_file, "--symbol", "Stairs")
+    code, out, err = run(capsys, "allocate", paper_file, "--symbol", "Stairs")
     assert (code, err) == (0, "")
     assert row(out, "given") == "-"
     assert row(out, "recalled") == "Infrared, Ultrasonic, Camera, Pan-tilt, Mobile, Land"
 
-    code, out, err = run(capsys, "allocate", model_file, "--requires",
+    code, out, err = run(capsys, "allocate", paper_file, "--requires",
                          "Fast,Battery >3h,Aquatic")
     assert (code, err) == (0, "")
     assert row(out, "given") == "Fast, Battery >3h, Aquatic"
@@ -361,7 +349,7 @@ def test_cli_table_shows_method_policy_team_and_requirements(capsys, model_file,
     assert row(out, "recalled") == ", ".join(f"{f}={w:.3g}" for f, w in recalled.items())
 
 
-def test_show_takes_the_method(tmp_path, capsys, model_file, monkeypatch):
+def test_show_takes_the_method(tmp_path, capsys, paper_file, monkeypatch):
     from socm import plots as plotting
 
     titles = []
@@ -373,11 +361,11 @@ def test_show_takes_the_method(tmp_path, capsys, model_file, monkeypatch):
 
     monkeypatch.setattr(plotting, "domains_figure", spy)
     for method in ("domain", "associative"):
-        code, out, err = run(capsys, "show", model_file, "-o", tmp_path / "fig.png",
+        code, out, err = run(capsys, "show", paper_file, "-o", tmp_path / "fig.png",
                              "--requires", "Fast", "--method", method)
         assert (code, err) == (0, "")
         assert out == f"wrote {tmp_path / 'fig.png'}\n"
-    domain = socm.SOCM.load(model_file).allocate(requires=["Fast"], method="domain").robot
+    domain = socm.SOCM.load(paper_file).allocate(requires=["Fast"], method="domain").robot
     assert titles[0].endswith(f"in {domain}'s domain")
     assert titles[1].endswith(f"in {domain}'s domain" if domain == "Robot #3"
                               else f"in {domain}'s domain; associative choice: Robot #3")
@@ -401,8 +389,8 @@ BAD_OPTIONS = [
 
 @pytest.mark.parametrize(("args", "start", "contains"), [c[1:] for c in BAD_OPTIONS],
                          ids=[c[0] for c in BAD_OPTIONS])
-def test_cli_bad_option_values(capsys, model_file, args, start, contains):
-    code, out, err = run(capsys, "allocate", model_file, "--task", "Door", *args)
+def test_cli_bad_option_values(capsys, paper_file, args, start, contains):
+    code, out, err = run(capsys, "allocate", paper_file, "--task", "Door", *args)
     assert (code, out) == (2, "")
     assert "Traceback" not in err
     line = err.strip()
@@ -411,8 +399,8 @@ def test_cli_bad_option_values(capsys, model_file, args, start, contains):
     assert contains in line[len(start):]
 
 
-def test_show_bad_method(tmp_path, capsys, model_file):
-    code, out, err = run(capsys, "show", model_file, "-o", tmp_path / "fig.png", "--task",
+def test_show_bad_method(tmp_path, capsys, paper_file):
+    code, out, err = run(capsys, "show", paper_file, "-o", tmp_path / "fig.png", "--task",
                          "Door", "--method", "nearest")
     assert (code, out) == (2, "")
     line = err.strip()

@@ -168,6 +168,7 @@ def test_scenario_name_must_be_a_nonempty_string(name):
         generate_scenario(2, 2, 2, name=name)
 
 
+@pytest.mark.slow
 def test_large_scenario_generates():
     scn = generate_scenario(10_000, 500, 1_000, seed=0)
     assert (len(scn.tasks), len(scn.features), len(scn.robots)) == (10_000, 500, 1_000)

@@ -53,16 +53,9 @@ def trio() -> SOCM:
 
 
 @pytest.fixture(scope="module")
-def paper() -> SOCM:
-    return SOCM(random_state=0).fit("paper")
-
-
-@pytest.fixture(scope="module")
-def model_files(tmp_path_factory, trio, paper) -> dict[str, Path]:
-    folder = tmp_path_factory.mktemp("models")
-    paths = {"trio": folder / "trio.npz", "paper": folder / "paper.npz"}
+def model_files(tmp_path_factory, trio, paper_file) -> dict[str, Path]:
+    paths = {"trio": tmp_path_factory.mktemp("models") / "trio.npz", "paper": paper_file}
     trio.save(paths["trio"])
-    paper.save(paths["paper"])
     return paths
 
 

@@ -325,6 +325,7 @@ def instances(draw):
                 max_bundle=draw(st.one_of(st.none(), st.integers(1, 3))))
 
 
+@pytest.mark.slow
 @settings(max_examples=200, deadline=None)
 @given(instances())
 def test_property_conflict_free_masked_and_complete(kw):

@@ -182,6 +182,7 @@ def test_unknown_algorithm(value):
     assert not hasattr(som, "weights_")
 
 
+@pytest.mark.slow
 def test_parameters_and_check_estimator_with_batch():
     from sklearn.base import clone
     from sklearn.utils.estimator_checks import check_estimator

@@ -98,6 +98,7 @@ def test_the_batch_map_trains_the_same_from_sparse_and_dense_rows():
     assert np.abs(dense_w - start).max() > 0.1  # it did train
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("tasks", "features", "robots", "limit_mb"), [(1000, 32, 10, 600)])
 def test_fitting_a_large_scenario_stays_within_memory(tasks, features, robots, limit_mb):
     """Peak resident memory of a fresh process that fits the scenario (the import and

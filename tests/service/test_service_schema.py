@@ -9,17 +9,14 @@ from hypothesis import HealthCheck, settings
 from schemathesis.checks import positive_data_acceptance
 from service_helpers import PAPER_ROBOTS
 
-import socm
 from socm.service import FleetStore, create_app
 
 
 @pytest.fixture(scope="module")
-def served(tmp_path_factory):
+def served(tmp_path_factory, paper_file):
     root = tmp_path_factory.mktemp("schema")
-    model = root / "paper.npz"
-    socm.SOCM(random_state=0).fit("paper").save(model)
     store = FleetStore(f"sqlite:///{root / 'fleet.db'}")
-    token = store.open(model.read_bytes(), "paper.npz")
+    token = store.open(paper_file.read_bytes(), "paper.npz")
     app = create_app(store, sweep_every=3600)
     yield app, token
     store.close()
@@ -34,6 +31,7 @@ def api_schema(served):
 schema = schemathesis.pytest.from_fixture("api_schema")
 
 
+@pytest.mark.slow
 @schema.parametrize()
 @settings(max_examples=50, deadline=None, suppress_health_check=list(HealthCheck))
 def test_no_input_breaks_the_service_or_its_schema(case, served):

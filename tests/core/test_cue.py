@@ -19,8 +19,8 @@ NOVEL = ["Fast", "Battery >3h", "Aquatic"]
 
 
 @pytest.fixture(scope="module")
-def model():
-    return socm.SOCM(random_state=0).fit("paper")
+def model(paper):
+    return paper  # the shared paper model (conftest.py), by the name used here
 
 
 def test_the_posterior_by_hand():

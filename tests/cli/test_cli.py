@@ -625,6 +625,7 @@ def _without_seconds(report: dict) -> dict:
     return report
 
 
+@pytest.mark.slow
 def test_reproduce_writes_figures_and_reports(reproduction):
     assert listing(reproduction) == sorted([*PAPER_FIGURES, "report.md", "report.json"])
     assert len(PAPER_FIGURES) == 8
@@ -636,7 +637,8 @@ def test_reproduce_writes_figures_and_reports(reproduction):
     assert listing(reproduction.parent) == ["out"]
 
 
-def test_reproduce_report_json(reproduction):
+@pytest.mark.slow
+def test_reproduce_report_json(reproduction, paper):
     report = json.loads((reproduction / "report.json").read_text(encoding="utf-8"))
     for key in ("seed", "lattice", "iterations", "train_seconds", "final_qe", "tests",
                 "seeds", "stability"):
@@ -645,8 +647,7 @@ def test_reproduce_report_json(reproduction):
     assert report["lattice"] == [8, 8]
     assert report["iterations"] == 2000
     assert isinstance(report["train_seconds"], float) and report["train_seconds"] > 0
-    model = SOCM(random_state=0).fit("paper")
-    assert report["final_qe"] == float(model.map_.qe_history_[-1])
+    assert report["final_qe"] == float(paper.map_.qe_history_[-1])
     assert report["paper"] == {"lattice": [8, 8], "iterations": 2000, "train_seconds": 21.204,
                                "allocation_seconds": 0.009}
     tests = {t["name"]: t for t in report["tests"]}
@@ -661,7 +662,7 @@ def test_reproduce_report_json(reproduction):
     assert tests["learned"]["robot"] == "Robot #2"
     assert tests["novel"]["robot"] == "Robot #3"
     assert tests["learned"]["nearest_task"] == "Door"
-    assert tests["learned"]["bmu"] == list(model.allocate(task="Door").bmu)
+    assert tests["learned"]["bmu"] == list(paper.allocate(task="Door").bmu)
     assert report["seeds"] == 5
     assert sorted(report["stability"]) == ["associative", "task", "unit"]
     # The associative method gives the paper's robot for all three tests on every map.
@@ -678,6 +679,7 @@ def test_reproduce_report_json(reproduction):
             assert set(counts["nearest_task"]) <= set(TASK_IDS)
 
 
+@pytest.mark.slow
 def test_reproduce_report_markdown(reproduction):
     md = (reproduction / "report.md").read_text(encoding="utf-8")
     assert md.startswith("# Reproduction of the SOCM task-allocation paper\n")
@@ -686,6 +688,7 @@ def test_reproduce_report_markdown(reproduction):
     assert "## Stability over 5 seeds (0 .. 4)" in md
 
 
+@pytest.mark.slow
 def test_reproduce_is_deterministic(cwd, capsys, reproduction):
     code, out, err = run(capsys, "reproduce", "--out", "again", "--seeds", "5")
     assert (code, err) == (0, "")
@@ -723,6 +726,7 @@ def _socm(cwd: Path, *args: str) -> subprocess.CompletedProcess:
                           capture_output=True, text=True, timeout=120, check=False)
 
 
+@pytest.mark.slow
 def test_console_script_success(cwd, model_file):
     proc = _socm(cwd, "allocate", str(model_file), "--task", "Door", "--json")
     assert proc.returncode == 0
@@ -749,6 +753,7 @@ def test_console_script_bad_scenario(cwd):
     assert listing(cwd) == ["unk.yaml"]
 
 
+@pytest.mark.slow
 def test_console_script_bad_model_and_option(cwd):
     (cwd / "junk.npz").write_text("junk\n", encoding="utf-8")
     for args in (["allocate", "junk.npz", "--task", "Door"], ["train", "paper", "--sed", "1"]):
