@@ -61,7 +61,9 @@ def cache_compiled_code() -> bool:
         return True
     private = _private_dir()
     if private is not None:
-        numba.config.CACHE_DIR = str(private)
+        # numba.config sets its attributes from the environment at run time (through
+        # globals()), so the type checker sees none of them.
+        numba.config.CACHE_DIR = str(private)  # type: ignore[attr-defined]
         if _numba_can_cache():
             return True
     warnings.warn("no writable place to cache the compiled code (set NUMBA_CACHE_DIR); it "

@@ -2,6 +2,14 @@
 
 The compiled kernels import numba, and numba imports SciPy: both load the
 first time a map is trained or queried, not when socm is imported.
+
+A :class:`LazyModule` has no types of its own, so a module that uses one names the
+real module for the type checker::
+
+    if TYPE_CHECKING:
+        from ._kernels import keys as _key_kernels
+    else:
+        _key_kernels = lazy_module("socm.core._kernels.keys")
 """
 
 from __future__ import annotations
@@ -9,6 +17,7 @@ from __future__ import annotations
 import importlib
 import threading
 from types import ModuleType
+from typing import Any
 
 
 class LazyModule:
@@ -20,12 +29,12 @@ class LazyModule:
     ``LazyLoader`` is not thread-safe before Python 3.12.)
     """
 
-    def __init__(self, name: str):
+    def __init__(self, name: str) -> None:
         self._name = name
         self._module: ModuleType | None = None
         self._lock = threading.Lock()
 
-    def __getattr__(self, attr: str):
+    def __getattr__(self, attr: str) -> Any:
         module = self._module
         if module is None:
             with self._lock:

@@ -23,14 +23,18 @@ Three policies say what happens when the best robot cannot do everything:
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Protocol, runtime_checkable
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
-from .query import Query
+from ._arrays import F64, I64, Bools
+from .names import FeatureSetLike
+from .query import Query, QueryLike
+from .scenario import Robot, Scenario
 from .teams import MAX_TEAM
 
 __all__ = [
@@ -39,6 +43,7 @@ __all__ = [
     "Allocation",
     "Allocator",
     "BatchAllocation",
+    "FeatureRows",
     "coverage",
     "oracle_sets",
     "demand_of",
@@ -54,6 +59,10 @@ POLICIES = ("allocate", "refuse", "coalition")
 RECALL_FLOOR = 0.01
 DECIMALS = 12  # coverage keys are compared after rounding: float noise is not a preference
 
+#: Many requirement-only queries or cues at once (``allocate_many``, ``rank_many``): an
+#: (n, features) array of weights, or one feature set per query.
+FeatureRows = NDArray[Any] | Sequence[FeatureSetLike]
+
 
 def split_coverage(requirements: Mapping[str, float], capabilities: Mapping[str, float]
                    ) -> tuple[list[str], list[str]]:
@@ -68,7 +77,7 @@ def split_coverage(requirements: Mapping[str, float], capabilities: Mapping[str,
 _COVERAGE_BLOCK = 1 << 22
 
 
-def coverage(R: np.ndarray, C: np.ndarray) -> np.ndarray:
+def coverage(R: ArrayLike, C: ArrayLike) -> F64:
     """Weighted coverage of each requirement row by each robot, in [0, 1].
 
     A weight is an amount: a requirement weight is how much of a feature a task
@@ -90,18 +99,19 @@ def coverage(R: np.ndarray, C: np.ndarray) -> np.ndarray:
         for start in range(0, len(R), step):
             block = R[start:start + step, None, :]
             provided[start:start + step] = np.minimum(block, C[None, :, :]).sum(axis=2)
-    return np.divide(provided, total, out=np.zeros((len(R), len(C))), where=total > 0)
+    out: F64 = np.divide(provided, total, out=np.zeros((len(R), len(C))), where=total > 0)
+    return out
 
 
-def oracle_sets(cov: np.ndarray) -> np.ndarray:
+def oracle_sets(cov: F64) -> Bools:
     """Boolean (queries x robots): the robots whose coverage is the row's best (the
     paper's "external check"). Coverages within 1e-12 of the best tie; a row no
     robot covers at all ties at 0, so every robot is in its set."""
-    return cov >= cov.max(axis=1, keepdims=True) - 1e-12
+    best: Bools = cov >= cov.max(axis=1, keepdims=True) - 1e-12
+    return best
 
 
-def recalled_requirements(stated: np.ndarray, shares: np.ndarray, floor: float = RECALL_FLOOR
-                          ) -> np.ndarray:
+def recalled_requirements(stated: F64, shares: F64, floor: float = RECALL_FLOOR) -> F64:
     """Requirements recalled for each query: every feature it leaves out, weighted by
     its share (for a requirement-only query, the share of the BMU's neighbourhood
     that requires it) where that reaches ``floor``.
@@ -114,17 +124,19 @@ def recalled_requirements(stated: np.ndarray, shares: np.ndarray, floor: float =
     return np.where((stated <= 0) & (shares >= floor), shares, 0.0)
 
 
-def demand_of(R: np.ndarray) -> np.ndarray:
+def demand_of(R: F64) -> F64:
     """Each feature's demand: its mean weight over the tasks ``R`` (tasks x features)."""
-    return R.mean(axis=0) if len(R) else np.zeros(R.shape[1])
+    demand: F64 = R.mean(axis=0) if len(R) else np.zeros(R.shape[1])
+    return demand
 
 
-def rank_associative(keys: np.ndarray) -> np.ndarray:
+def rank_associative(keys: F64) -> I64:
     """Robot order per query from the associative keys (queries x robots x keys, as
     ``_kernels.keys.associative_keys`` computes them): smallest first, the first key
     deciding, each later one only between robots the earlier ones tie; full
     ties keep robot order."""
-    return np.lexsort(keys.transpose(2, 0, 1)[::-1], axis=-1)
+    order: I64 = np.lexsort(keys.transpose(2, 0, 1)[::-1], axis=-1)
+    return order
 
 
 @dataclass(frozen=True)
@@ -199,7 +211,7 @@ class Allocation:
     bmu: tuple[int, int]
     nearest_task: str
     distance: float
-    ranking: list[dict] = field(repr=False)
+    ranking: list[dict[str, Any]] = field(repr=False)
     method: str
     policy: str
     given: dict[str, float] = field(repr=False)
@@ -214,9 +226,9 @@ class Allocation:
     nobody_has: list[str]
     confidence: float | None = None
     consensus: float | None = None
-    alternatives: list[dict] | None = field(default=None, repr=False)
+    alternatives: list[dict[str, Any]] | None = field(default=None, repr=False)
     maps: int | None = None
-    candidates: list[dict] | None = field(default=None, repr=False)
+    candidates: list[dict[str, Any]] | None = field(default=None, repr=False)
     likely: dict[str, float] | None = field(default=None, repr=False)
 
     @property
@@ -224,7 +236,7 @@ class Allocation:
         """What the robot is judged on: ``likely`` for a cue, else ``requirements``."""
         return self.requirements if self.likely is None else self.likely
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         """The JSON form printed by ``socm allocate --json`` (the consensus fields from an
         ensemble, the candidates of a cue)."""
         optional = {k: getattr(self, k) for k in ("confidence", "consensus", "alternatives",
@@ -266,9 +278,9 @@ class BatchAllocation:
         From an ensemble: the share of maps that gave each robot.
     """
 
-    robot: np.ndarray
-    bmu: np.ndarray
-    confidence: np.ndarray | None = None
+    robot: I64
+    bmu: I64
+    confidence: F64 | None = None
 
 
 @runtime_checkable
@@ -278,24 +290,59 @@ class Allocator(Protocol):
 
     Same arguments, same return types; an ensemble's results add
     ``confidence`` (and ``alternatives``, ``maps``). Every method taking a
-    query accepts a :class:`~socm.Query` or the keywords of :meth:`Query.of`.
+    query accepts a :class:`~socm.Query` (or what :meth:`Query.parse` reads) or
+    one of the keywords of :meth:`Query.of`. The methods (and ``members``) raise
+    :class:`~socm.NotFittedError` on a model not fitted yet.
     """
 
-    scenario_: object
-
-    def allocate(self, query=None, *, method: str = "associative", policy: str = "allocate",
-                 max_team: int = MAX_TEAM, **keywords) -> Allocation: ...
-
-    def allocate_many(self, requires=None, *, task=None, symbol=None, cue=None,
-                      method: str = "associative") -> BatchAllocation: ...
-
-    def rank_many(self, requires=None, *, task=None, symbol=None, cue=None,
-                  method: str = "associative") -> np.ndarray: ...
-
-    def with_robots(self, robots) -> Allocator: ...
-
-    def save(self, path: str | Path) -> None: ...
+    @property
+    def scenario_(self) -> Scenario:
+        """The tasks learned, and the fleet the model was last given."""
+        ...
 
     @property
-    def members(self) -> list:
-        """The single maps behind the answers: ``[self]``, or an ensemble's maps."""
+    def members(self) -> Sequence[Allocator]:
+        """The single maps behind the answers: ``[self]``, or an ensemble's maps (each a
+        :class:`~socm.SOCM`)."""
+        ...
+
+    def allocate(self, query: QueryLike | None = None, *, task: str | None = None,
+                 symbol: str | None = None, requires: FeatureSetLike | None = None,
+                 cue: FeatureSetLike | None = None, method: str = "associative",
+                 policy: str = "allocate", max_team: int = MAX_TEAM) -> Allocation:
+        """One query's allocation (:meth:`SOCM.allocate`)."""
+        ...
+
+    def allocate_many(self, requires: FeatureRows | None = None, *,
+                      task: Sequence[str] | None = None, symbol: Sequence[str] | None = None,
+                      cue: FeatureRows | None = None, method: str = "associative"
+                      ) -> BatchAllocation:
+        """Many queries of one kind at once (:meth:`SOCM.allocate_many`)."""
+        ...
+
+    def rank_many(self, requires: FeatureRows | None = None, *,
+                  task: Sequence[str] | None = None, symbol: Sequence[str] | None = None,
+                  cue: FeatureRows | None = None, method: str = "associative") -> I64:
+        """Every robot, best first, for each query: shape (n, robots)."""
+        ...
+
+    def query_vector(self, query: QueryLike | None = None, *, task: str | None = None,
+                     symbol: str | None = None, requires: FeatureSetLike | None = None,
+                     cue: FeatureSetLike | None = None
+                     ) -> tuple[Query, F64, dict[str, float]]:
+        """The query checked, its input vector and the requirements it states
+        (:meth:`SOCM.query_vector`)."""
+        ...
+
+    def complete_many(self, cue: FeatureRows) -> tuple[F64, F64]:
+        """Each cue completed, and the posterior over the learned tasks
+        (:meth:`SOCM.complete_many`)."""
+        ...
+
+    def with_robots(self, robots: Iterable[Robot | dict[str, Any]]) -> Allocator:
+        """The model with another fleet, nothing retrained (:meth:`SOCM.with_robots`)."""
+        ...
+
+    def save(self, path: str | Path) -> None:
+        """Write the model to a model file (:meth:`SOCM.save`)."""
+        ...

@@ -14,7 +14,9 @@ from typing import Literal
 
 import numpy as np
 
+from ._arrays import F64, I64
 from .nearest import distances, nearest_row_per_unit
+from .sparse import Matrix
 
 __all__ = ["DOMAIN_MODES", "DomainMode", "contextual_labels", "neighbourhood_recall",
            "robot_domains"]
@@ -23,7 +25,7 @@ DomainMode = Literal["unit", "task"]
 DOMAIN_MODES: tuple[str, ...] = ("unit", "task")
 
 
-def contextual_labels(WT: np.ndarray, task_inputs) -> np.ndarray:
+def contextual_labels(WT: F64, task_inputs: Matrix) -> I64:
     """Index of the task input nearest to each unit's weights (ties: first task).
 
     ``WT`` is the dimension-major codebook (dim, units); ``task_inputs`` dense
@@ -32,13 +34,13 @@ def contextual_labels(WT: np.ndarray, task_inputs) -> np.ndarray:
     return nearest_row_per_unit(task_inputs, WT)
 
 
-def robot_distances(WT: np.ndarray, wsq: np.ndarray, robot_inputs) -> np.ndarray:
+def robot_distances(WT: F64, wsq: F64, robot_inputs: Matrix) -> F64:
     """Distance from every unit's weights to every robot vector, shape (units, robots)."""
     return np.ascontiguousarray(distances(robot_inputs, WT, wsq).T)
 
 
-def robot_domains(unit_distances: np.ndarray, labels: np.ndarray, task_bmus: np.ndarray,
-                  mode: DomainMode = "unit") -> tuple[np.ndarray, np.ndarray]:
+def robot_domains(unit_distances: F64, labels: I64, task_bmus: I64, mode: DomainMode = "unit"
+                  ) -> tuple[I64, F64]:
     """Owner of every unit and the robot distances that decided it.
 
     ``unit_distances`` is :func:`robot_distances`. ``mode="unit"``: each unit
@@ -58,7 +60,7 @@ def robot_domains(unit_distances: np.ndarray, labels: np.ndarray, task_bmus: np.
     return np.argmin(decided, axis=1), decided
 
 
-def neighbourhood_recall(weights: np.ndarray, n_tasks: int, radius: float = 1.0) -> np.ndarray:
+def neighbourhood_recall(weights: F64, n_tasks: int, radius: float = 1.0) -> F64:
     """What each unit's neighbourhood remembers of the tasks' requirements.
 
     The weights are averaged over a Gaussian neighbourhood of ``radius``
@@ -74,12 +76,14 @@ def neighbourhood_recall(weights: np.ndarray, n_tasks: int, radius: float = 1.0)
     smoothed: only (units x features) numbers are ever held.
     """
     rows, cols, _ = weights.shape
-    gauss = [np.exp(-np.subtract.outer(np.arange(n), np.arange(n)) ** 2 / (2 * radius**2))
-             for n in (rows, cols)]
+    gauss: list[F64] = [
+        np.exp(-np.subtract.outer(np.arange(n), np.arange(n)) ** 2 / (2 * radius**2))
+        for n in (rows, cols)]
 
-    def smooth(part: np.ndarray) -> np.ndarray:  # separable: along rows, then columns
+    def smooth(part: F64) -> F64:  # separable: along rows, then columns
         along_rows = (gauss[0] @ part.reshape(rows, -1)).reshape(part.shape)
-        return np.matmul(gauss[1], along_rows).reshape(rows * cols, -1)
+        smoothed: F64 = np.matmul(gauss[1], along_rows).reshape(rows * cols, -1)
+        return smoothed
 
     symbol = smooth(weights[:, :, :n_tasks].sum(axis=2, keepdims=True))
     attributes = smooth(np.ascontiguousarray(weights[:, :, n_tasks:]))

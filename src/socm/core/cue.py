@@ -38,22 +38,34 @@ and frames the units of the likely tasks).
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import ArrayLike
 
+from ._arrays import F64, I64, Bools
 from ._lazy import lazy_module
 from .allocation import DECIMALS, RECALL_FLOOR
 
-_cue_kernels = lazy_module("socm.core._kernels.cues")
+if TYPE_CHECKING:
+    from ._kernels import cues as _cue_kernels
+else:
+    _cue_kernels = lazy_module("socm.core._kernels.cues")
 
-__all__ = ["CueModel"]
+__all__ = ["CueModel", "FleetArgs"]
+
+#: The likelihood's tables: presence, sizes, log-factorials and the log slip probability.
+Tables = tuple[Bools, I64, F64, float]
+#: The arguments of ``_kernels.cues.cue_keys``/``cue_top`` after the cues
+#: (:meth:`CueModel.fleet_args`).
+FleetArgs = tuple[Bools, I64, F64, float, F64, F64, F64, I64, F64, F64, F64, float, int]
 
 
 class CueModel:
     """The task catalogue as pattern completion reads it: requirement weights ``R``
     (tasks x features), their presence, sizes and the likelihood's tables."""
 
-    def __init__(self, R: np.ndarray):
+    def __init__(self, R: ArrayLike) -> None:
         self.R = np.ascontiguousarray(R, dtype=np.float64)
         self.present = self.R > 0
         self.sizes = self.present.sum(axis=1).astype(np.int64)
@@ -62,16 +74,16 @@ class CueModel:
         # log k! for k up to features + 1: a! b! / (a + b + 1)! by lookup
         self.log_factorial = np.array([math.lgamma(k + 1) for k in range(n_features + 2)])
 
-    def _tables(self):
+    def _tables(self) -> Tables:
         return self.present, self.sizes, self.log_factorial, self.log_slip
 
-    def posterior(self, S: np.ndarray) -> np.ndarray:
+    def posterior(self, S: ArrayLike) -> F64:
         """P(task | cue) for each cue row of ``S`` (weights; > 0 is stated), shape
         (cues, tasks)."""
         return _cue_kernels.cue_posteriors(np.ascontiguousarray(S, dtype=np.float64),
                                            *self._tables())
 
-    def completion(self, S: np.ndarray, posterior: np.ndarray) -> np.ndarray:
+    def completion(self, S: ArrayLike, posterior: F64) -> F64:
         """The cues completed: stated weights where stated, elsewhere the expected
         requirement weight of the task meant, kept where it reaches the recall floor."""
         expected = posterior @ self.R
@@ -79,7 +91,7 @@ class CueModel:
         recalled = np.where((S <= 0) & (expected >= RECALL_FLOOR), expected, 0.0)
         return np.where(S > 0, S, recalled)
 
-    def likely(self, S: np.ndarray, posterior: np.ndarray) -> np.ndarray:
+    def likely(self, S: ArrayLike, posterior: F64) -> F64:
         """What a cue's robot is judged on (``missing``, ``feasible``, the policies):
         the stated weights, and each other feature the task meant more likely than not
         requires, at the weight it requires when it does (its expected weight given
@@ -89,7 +101,8 @@ class CueModel:
         S = np.asarray(S, dtype=np.float64)
         return np.where(S > 0, S, np.where(required > 0.5, given, 0.0))
 
-    def fleet_args(self, best, cover, task_bmus, dist, C, demand) -> tuple:
+    def fleet_args(self, best: F64, cover: F64, task_bmus: I64, dist: F64, C: F64, demand: F64
+                   ) -> FleetArgs:
         """The arguments of ``_kernels.cues.cue_keys``/``cue_top`` after the cues: what each
         robot achieves on each task (``best``: one of its best-coverage robots,
         ``cover``: coverage), the tasks' BMUs, the robot distances, capabilities and

@@ -17,8 +17,9 @@ of its requirements.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Collection, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -27,7 +28,7 @@ from .assignment import hungarian, sequential
 from .encoding import attribute_code, capability_matrix, task_index
 from .errors import InputError
 from .params import check_choice
-from .query import ANSWERED_KINDS, Query
+from .query import ANSWERED_KINDS, Query, QueryLike
 
 __all__ = ["Dispatch", "dispatch", "labels_of"]
 
@@ -54,18 +55,18 @@ class Dispatch:
         The sum of the assignments' coverages.
     """
 
-    assignments: list[dict]
-    waiting: list[dict]
+    assignments: list[dict[str, Any]]
+    waiting: list[dict[str, Any]]
     total_coverage: float
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         """The JSON form printed by ``socm dispatch --json``."""
         return {"assignments": [dict(a) for a in self.assignments],
                 "waiting": [dict(w) for w in self.waiting],
                 "total_coverage": self.total_coverage}
 
 
-def labels_of(queries: Sequence[Query], task_ids) -> list[str]:
+def labels_of(queries: Sequence[Query], task_ids: Collection[str]) -> list[str]:
     """One label per query, all different, none passing one item off as another.
 
     A task is its id, a symbol ``symbol:ID``, a requirement list its features
@@ -89,7 +90,7 @@ def labels_of(queries: Sequence[Query], task_ids) -> list[str]:
     return out
 
 
-def dispatch(model: Allocator, queries: Sequence, optimal: bool = False,
+def dispatch(model: Allocator, queries: Sequence[QueryLike], optimal: bool = False,
              method: str = "associative") -> Dispatch:
     """Dispatch ``queries`` to the robots of a fitted ``model``, one task per robot.
 
@@ -116,7 +117,7 @@ def dispatch(model: Allocator, queries: Sequence, optimal: bool = False,
         task's. Suitable robots are those with coverage > 0.
     """
     check_choice("method", method, METHODS)
-    model._check_fitted()
+    first = model.members[0]  # (NotFittedError here on a model not fitted yet)
     scn = model.scenario_
     parsed: list[Query] = []
     requirements = []
@@ -125,10 +126,10 @@ def dispatch(model: Allocator, queries: Sequence, optimal: bool = False,
             q, _, stated = model.query_vector(Query.parse(query))
         except InputError as exc:
             raise exc.within("queries", i) from None
-        if q.kind == "symbol":
+        if q.kind == "symbol" and q.task_id is not None:
             stated = dict(scn.tasks[task_index(scn, q.task_id)].requires)
         elif q.kind == "cue":  # judged on what the cue is completed into
-            completed = model.members[0].complete_many([stated])[0][0]
+            completed = first.complete_many([stated])[0][0]
             stated = {f: float(w) for f, w in zip(scn.feature_names, completed, strict=True)
                       if w > 0}
         parsed.append(q)
@@ -140,8 +141,9 @@ def dispatch(model: Allocator, queries: Sequence, optimal: bool = False,
     for kind in ANSWERED_KINDS:
         rows = [i for i, q in enumerate(parsed) if q.kind == kind]
         if rows:
-            values = [parsed[i].weights if kind in ("requires", "cue") else parsed[i].task_id
-                      for i in rows]
+            # feature sets or task ids, as the kind (the keyword they go to) says
+            values: list[Any] = [parsed[i].weights if kind in ("requires", "cue")
+                                 else parsed[i].task_id for i in rows]
             rank[rows] = model.rank_many(**{kind: values}, method=method)
     R = np.array([attribute_code(scn, r) for r in requirements])
     cov = coverage(R, capability_matrix(scn))

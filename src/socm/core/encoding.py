@@ -14,13 +14,15 @@ are the same numbers.
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 
 import numpy as np
+from numpy.typing import ArrayLike
 
+from ._arrays import F64
 from .names import unknown
 from .scenario import Robot, Scenario
-from .sparse import CHUNK, SparseRows, dense
+from .sparse import CHUNK, Matrix, SparseRows, dense
 
 #: Input matrices up to this many entries are held dense (fastest when small); larger
 #: ones as sparse rows, which cost their nonzeros only. Same numbers either way.
@@ -40,12 +42,12 @@ __all__ = [
 ]
 
 
-def normalize_rows(X: np.ndarray) -> np.ndarray:
+def normalize_rows(X: ArrayLike) -> F64:
     """Scale each row to unit Euclidean length; zero rows stay zero."""
     X = np.asarray(X, dtype=np.float64)
     with np.errstate(over="ignore"):  # what np.linalg.norm computes, minus its overhead
         norms = np.sqrt(np.add.reduce(X * X, axis=-1, keepdims=True))
-    out = np.divide(X, norms, out=np.zeros_like(X), where=norms > 0)
+    out: F64 = np.divide(X, norms, out=np.zeros_like(X), where=norms > 0)
     if ((norms >= 1e-150) & (norms <= 1e150)).all():
         return out  # no zero row, and none under- or overflowed: the usual case
     # A nonzero finite row whose sum of squares under- or overflowed (norm below
@@ -59,7 +61,7 @@ def normalize_rows(X: np.ndarray) -> np.ndarray:
     return out
 
 
-def _weights_matrix(names: Sequence[str], sets: Sequence[Mapping[str, float]]) -> np.ndarray:
+def _weights_matrix(names: Sequence[str], sets: Sequence[Mapping[str, float]]) -> F64:
     column = {name: j for j, name in enumerate(names)}
     out = np.zeros((len(sets), len(column)))
     for i, weights in enumerate(sets):
@@ -68,22 +70,21 @@ def _weights_matrix(names: Sequence[str], sets: Sequence[Mapping[str, float]]) -
     return out
 
 
-def requirement_matrix(scenario: Scenario) -> np.ndarray:
+def requirement_matrix(scenario: Scenario) -> F64:
     """Task x feature requirement weights (Table I for the paper)."""
     return _weights_matrix(scenario.feature_names, [t.requires for t in scenario.tasks])
 
 
 def capability_matrix(scenario: Scenario | Sequence[Robot], features: Sequence[str] = ()
-                      ) -> np.ndarray:
+                      ) -> F64:
     """Robot x feature capability weights (Table II for the paper); from a scenario, or
     from robots and the feature names."""
     if isinstance(scenario, Scenario):
-        scenario, features = scenario.robots, scenario.feature_names
+        return capability_matrix(scenario.robots, scenario.feature_names)
     return _weights_matrix(features, [r.capabilities for r in scenario])
 
 
-def _input_rows(symbols: int, attributes: np.ndarray, diagonal: bool
-                ) -> np.ndarray | SparseRows:
+def _input_rows(symbols: int, attributes: F64, diagonal: bool) -> Matrix:
     """``normalize_rows([S | attributes])``, ``S`` the identity (``diagonal``) or 0:
     dense up to :data:`DENSE_ENTRIES` entries, else sparse rows built a block at a
     time, each row normalised exactly as the dense matrix's would be (same sums,
@@ -93,7 +94,7 @@ def _input_rows(symbols: int, attributes: np.ndarray, diagonal: bool
         symbol_code = np.eye(n) if diagonal else np.zeros((n, symbols))
         return normalize_rows(np.hstack([symbol_code, attributes]))
 
-    def blocks():
+    def blocks() -> Iterator[F64]:
         for start in range(0, n, CHUNK):
             stop = min(n, start + CHUNK)
             block = np.zeros((stop - start, symbols + attributes.shape[1]))
@@ -105,26 +106,25 @@ def _input_rows(symbols: int, attributes: np.ndarray, diagonal: bool
     return SparseRows.from_chunks(blocks(), symbols + attributes.shape[1])
 
 
-def task_input_rows(scenario: Scenario) -> np.ndarray | SparseRows:
+def task_input_rows(scenario: Scenario) -> Matrix:
     """The training inputs: one unit vector ``[x_s; x_a]`` per task (eq. 2), dense or
     sparse by size (see :func:`_input_rows`); the kernels read either."""
     return _input_rows(len(scenario.tasks), requirement_matrix(scenario), True)
 
 
-def robot_input_rows(scenario: Scenario, capabilities: np.ndarray | None = None
-                     ) -> np.ndarray | SparseRows:
+def robot_input_rows(scenario: Scenario, capabilities: F64 | None = None) -> Matrix:
     """One unit vector ``[0; x_a]`` per robot: a zero symbol code (section II.D).
     ``capabilities``: the scenario's :func:`capability_matrix`, when it is at hand."""
     C = capability_matrix(scenario) if capabilities is None else capabilities
     return _input_rows(len(scenario.tasks), C, False)
 
 
-def task_inputs(scenario: Scenario) -> np.ndarray:
+def task_inputs(scenario: Scenario) -> F64:
     """The training inputs as a dense (tasks, tasks + features) matrix."""
     return dense(task_input_rows(scenario))
 
 
-def robot_inputs(scenario: Scenario) -> np.ndarray:
+def robot_inputs(scenario: Scenario) -> F64:
     """The robot vectors as a dense (robots, tasks + features) matrix."""
     return dense(robot_input_rows(scenario))
 
@@ -138,13 +138,14 @@ def task_index(scenario: Scenario, task_id: str) -> int:
         raise unknown("task", task_id, ids) from None
 
 
-def symbol_code(scenario: Scenario, task_id: str) -> np.ndarray:
+def symbol_code(scenario: Scenario, task_id: str) -> F64:
     """The symbol-only query for ``task_id``: ``[x_s; 0]`` (already unit length)."""
     x = np.zeros(len(scenario.tasks) + len(scenario.features))
     x[task_index(scenario, task_id)] = 1.0
     return x
 
 
-def attribute_code(scenario: Scenario, requires: Mapping[str, float]) -> np.ndarray:
+def attribute_code(scenario: Scenario, requires: Mapping[str, float]) -> F64:
     """The attribute code ``x_a`` of a set of requirement weights (not normalised)."""
-    return _weights_matrix(scenario.feature_names, [requires])[0]
+    code: F64 = _weights_matrix(scenario.feature_names, [requires])[0]
+    return code

@@ -17,19 +17,27 @@ from __future__ import annotations
 import dataclasses
 import json
 from collections import Counter
-from collections.abc import Callable
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from numbers import Integral
+from pathlib import Path
+from typing import Any, cast
 from urllib.parse import urlsplit
 
 import numpy as np
+from numpy.typing import NDArray
 
+from ._arrays import F64, I64
 from ._io_hooks import Persistent
-from .allocation import Allocation, BatchAllocation
+from .allocation import Allocation, BatchAllocation, FeatureRows
+from .contextual import DomainMode
 from .errors import InputError, ModelFileError, ParameterError
 from .model import SOCM, _check_file_params, _check_qe, _check_weights
+from .names import FeatureSetLike
 from .params import MAX_MAPS, Interval, ParamsMixin, check_param
-from .scenario import Scenario, as_scenario
+from .query import Query, QueryLike
+from .scenario import Robot, Scenario, as_scenario
 from .som import RANDOM_STATE, _not_fitted
+from .teams import MAX_TEAM
 
 __all__ = ["Ensemble"]
 
@@ -39,7 +47,8 @@ SCHEDULER_TIMEOUT = "5s"
 MEMBER_PARAMS = tuple(p for p in SOCM._param_names() if p != "random_state")
 
 
-def _member_weights(scenario: Scenario, params: dict, seed: int, sample):
+def _member_weights(scenario: Scenario, params: Mapping[str, Any], seed: int,
+                    sample: I64 | None) -> tuple[F64, F64]:
     """One member's trained weights and QE history: what a thread or a Dask worker
     returns (the contextual map and domains are built afterwards, in one thread:
     that part holds the GIL and gains nothing from threads)."""
@@ -47,7 +56,7 @@ def _member_weights(scenario: Scenario, params: dict, seed: int, sample):
     return som.weights_, som.qe_history_
 
 
-def _scheduler_address(value) -> bool:
+def _scheduler_address(value: object) -> bool:
     if not isinstance(value, str):
         return False
     parts = urlsplit(value)
@@ -84,6 +93,12 @@ class Ensemble(ParamsMixin, Persistent):
 
     file_format = "socm-ensemble"
 
+    random_state: int | None
+    members_: list[SOCM]
+    seeds_: list[int]
+    #: Each member's bootstrap sample (task indices), or None without ``bootstrap``.
+    samples_: list[I64 | None]
+
     _parameter_constraints = {
         "n_maps": [Interval(Integral, 1, MAX_MAPS)],
         "bootstrap": [bool],
@@ -95,9 +110,11 @@ class Ensemble(ParamsMixin, Persistent):
     }
 
     def __init__(self, n_maps: int = 32, *, bootstrap: bool = False, keep: int | None = None,
-                 random_state=None, n_jobs: int = 2, scheduler: str | None = None,
-                 rows=None, cols=None, iterations=2000, sigma0=5.0, eta0=0.1,
-                 domains="unit", qe_interval=None, algorithm="online"):
+                 random_state: int | None = None, n_jobs: int = 2,
+                 scheduler: str | None = None, rows: int | None = None,
+                 cols: int | None = None, iterations: int = 2000, sigma0: float = 5.0,
+                 eta0: float = 0.1, domains: DomainMode = "unit", qe_interval: int | None = None,
+                 algorithm: str = "online") -> None:
         self.n_maps = n_maps
         self.bootstrap = bootstrap
         self.keep = keep
@@ -114,7 +131,7 @@ class Ensemble(ParamsMixin, Persistent):
         self.algorithm = algorithm
 
     @property
-    def member_params(self) -> dict:
+    def member_params(self) -> dict[str, Any]:
         """Each member's SOCM parameters (but its seed)."""
         return {k: getattr(self, k) for k in MEMBER_PARAMS}
 
@@ -127,18 +144,20 @@ class Ensemble(ParamsMixin, Persistent):
             raise ParameterError(f"must be an address such as tcp://host:8786, got "
                                  f"{self.scheduler!r}", ("scheduler",), code="invalid_input")
 
-    def fit(self, scenario, progress: Callable[[int, int], None] | None = None) -> Ensemble:
+    def fit(self, scenario: Scenario | str | Path,
+            progress: Callable[[int, int], None] | None = None) -> Ensemble:
         """Train the members (threads, or the Dask cluster) and keep the best."""
         self._validate_params()
         scenario = as_scenario(scenario)
         params = self.member_params
         streams = np.random.SeedSequence(self.random_state).spawn(self.n_maps)  # one a map
         seeds = [int(s.generate_state(1)[0]) for s in streams]  # each map's random_state
-        samples = [None] * self.n_maps
+        samples: list[I64 | None] = [None] * self.n_maps
         if self.bootstrap:  # from a child of the member's stream: not its map's draws
             n = len(scenario.tasks)
             samples = [np.random.default_rng(s.spawn(1)[0]).integers(0, n, size=n)
                        for s in streams]
+        results: list[tuple[F64, F64]]
         if self.scheduler:
             results = _train_on_cluster(self.scheduler, scenario, params, seeds, samples)
         else:
@@ -187,14 +206,14 @@ class Ensemble(ParamsMixin, Persistent):
         other.members_, other.seeds_, other.samples_ = members, self.seeds_, self.samples_
         return other
 
-    def with_robots(self, robots) -> Ensemble:
+    def with_robots(self, robots: Iterable[Robot | dict[str, Any]]) -> Ensemble:
         """:meth:`SOCM.with_robots` for every member: a new ensemble, nothing retrained."""
         self._check_fitted()
         first = self.members_[0].with_robots(robots)
         robots = first.scenario_.robots  # validated once
         return self._with_members([first, *(m.with_robots(robots) for m in self.members_[1:])])
 
-    def add_robot(self, robot) -> Ensemble:
+    def add_robot(self, robot: Robot | dict[str, Any]) -> Ensemble:
         """:meth:`SOCM.add_robot` for every member."""
         return self.with_robots([*self.scenario_.robots, robot])
 
@@ -202,12 +221,15 @@ class Ensemble(ParamsMixin, Persistent):
         """:meth:`SOCM.remove_robot` for every member."""
         return self.with_robots(self.members_[0].remove_robot(name).scenario_.robots)
 
-    def update_robot(self, name: str, capabilities) -> Ensemble:
+    def update_robot(self, name: str, capabilities: FeatureSetLike) -> Ensemble:
         """:meth:`SOCM.update_robot` for every member."""
         return self.with_robots(self.members_[0].update_robot(name, capabilities)
                                 .scenario_.robots)
 
-    def allocate(self, query=None, **keywords) -> Allocation:
+    def allocate(self, query: QueryLike | None = None, *, task: str | None = None,
+                 symbol: str | None = None, requires: FeatureSetLike | None = None,
+                 cue: FeatureSetLike | None = None, method: str = "associative",
+                 policy: str = "allocate", max_team: int = MAX_TEAM) -> Allocation:
         """Every map allocates the query (same arguments as :meth:`SOCM.allocate`);
         the most common robot wins (ties: the robot listed first in the scenario,
         as in :meth:`allocate_many`; "nobody", under ``refuse``, comes last). The
@@ -216,8 +238,11 @@ class Ensemble(ParamsMixin, Persistent):
         confidence of the maps that gave the winner), ``alternatives`` and ``maps``
         set."""
         self._check_fitted()
-        answers = [m.allocate(query, **keywords) for m in self.members_]
-        position = {name: i for i, name in enumerate(self.scenario_.robot_names)}
+        answers = [m.allocate(query, task=task, symbol=symbol, requires=requires, cue=cue,
+                              method=method, policy=policy, max_team=max_team)
+                   for m in self.members_]
+        position: dict[str | None, int] = {name: i for i, name in
+                                           enumerate(self.scenario_.robot_names)}
         counts = Counter(a.robot for a in answers)
         ordered = sorted(counts, key=lambda r: (-counts[r], position.get(r, len(position))))
         winner, k = ordered[0], len(answers)
@@ -229,8 +254,10 @@ class Ensemble(ParamsMixin, Persistent):
                                    confidence=share * float(np.mean(sure)) if sure else share,
                                    alternatives=alternatives, maps=k)
 
-    def allocate_many(self, requires=None, *, task=None, symbol=None, cue=None,
-                      method: str = "associative") -> BatchAllocation:
+    def allocate_many(self, requires: FeatureRows | None = None, *,
+                      task: Sequence[str] | None = None, symbol: Sequence[str] | None = None,
+                      cue: FeatureRows | None = None, method: str = "associative"
+                      ) -> BatchAllocation:
         """Majority robot per query and its share of the maps (same arguments as
         :meth:`SOCM.allocate_many`; ties: lowest robot index). ``bmu`` is the
         first map's."""
@@ -246,8 +273,9 @@ class Ensemble(ParamsMixin, Persistent):
         share = counts[np.arange(len(robot)), robot] / len(votes)
         return BatchAllocation(robot=robot, bmu=answers[0].bmu, confidence=share)
 
-    def rank_many(self, requires=None, *, task=None, symbol=None, cue=None,
-                  method: str = "associative") -> np.ndarray:
+    def rank_many(self, requires: FeatureRows | None = None, *,
+                  task: Sequence[str] | None = None, symbol: Sequence[str] | None = None,
+                  cue: FeatureRows | None = None, method: str = "associative") -> I64:
         """Every robot, consensus first, for each query: shape (n, robots).
 
         Robots by their share of the maps that put them first (ties: the robot
@@ -265,19 +293,29 @@ class Ensemble(ParamsMixin, Persistent):
         then = np.where(votes > 0, np.arange(n_robots), place)
         return np.lexsort((then, -votes), axis=-1)
 
-    def query_vector(self, query=None, **keywords):
+    def query_vector(self, query: QueryLike | None = None, *, task: str | None = None,
+                     symbol: str | None = None, requires: FeatureSetLike | None = None,
+                     cue: FeatureSetLike | None = None) -> tuple[Query, F64, dict[str, float]]:
         """:meth:`SOCM.query_vector` (the members share the scenario)."""
         self._check_fitted()
-        return self.members_[0].query_vector(query, **keywords)
+        return self.members_[0].query_vector(query, task=task, symbol=symbol,
+                                             requires=requires, cue=cue)
+
+    def complete_many(self, cue: FeatureRows) -> tuple[F64, F64]:
+        """:meth:`SOCM.complete_many` (the members share the task catalogue it reads)."""
+        self._check_fitted()
+        return self.members_[0].complete_many(cue)
 
     # -- model files ----------------------------------------------------------------------
-    def to_arrays(self) -> dict[str, np.ndarray]:
+    def to_arrays(self) -> dict[str, NDArray[Any]]:
         """The model-file members this class writes (``socm.io`` adds format and version):
         the members' weights and QE histories stacked, their seeds and samples."""
         self._check_fitted()
         params = {"n_maps": self.n_maps, "bootstrap": self.bootstrap, "keep": self.keep,
                   "random_state": self.random_state, "params": self.member_params}
-        samples = np.stack(self.samples_) if self.bootstrap else np.zeros((0,), np.int64)
+        # (with bootstrap, every member has its sample)
+        samples = (np.stack(cast(list[I64], self.samples_)) if self.bootstrap
+                   else np.zeros((0,), np.int64))
         return {"weights": np.stack([m.map_.weights_ for m in self.members_]),
                 "qe_history": np.stack([m.map_.qe_history_ for m in self.members_]),
                 "params": np.array(json.dumps(params, sort_keys=True)),
@@ -285,7 +323,8 @@ class Ensemble(ParamsMixin, Persistent):
                 "seeds": np.array(self.seeds_, dtype=np.int64), "samples": samples}
 
     @classmethod
-    def from_arrays(cls, arrays: dict, scenario: Scenario, params: dict) -> Ensemble:
+    def from_arrays(cls, arrays: Mapping[str, NDArray[Any]], scenario: Scenario,
+                    params: dict[str, Any]) -> Ensemble:
         """An ensemble from :meth:`to_arrays`' members, every field checked."""
         if not isinstance(params, dict) or set(params) != {"n_maps", "bootstrap", "keep",
                                                            "random_state", "params"}:
@@ -325,7 +364,8 @@ class Ensemble(ParamsMixin, Persistent):
         return ensemble
 
 
-def _train_on_cluster(address: str, scenario: Scenario, params: dict, seeds, samples):
+def _train_on_cluster(address: str, scenario: Scenario, params: dict[str, Any], seeds: list[int],
+                      samples: list[I64 | None]) -> list[tuple[F64, F64]]:
     try:
         from distributed import Client
     except ImportError:
@@ -340,4 +380,5 @@ def _train_on_cluster(address: str, scenario: Scenario, params: dict, seeds, sam
         n = len(seeds)
         futures = client.map(_member_weights, [scenario] * n, [params] * n, seeds, samples,
                              pure=False)
-        return client.gather(futures)
+        results: list[tuple[F64, F64]] = client.gather(futures)
+        return results

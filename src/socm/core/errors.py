@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import difflib
 from collections.abc import Iterable
+from typing import Any
 
 __all__ = ["CODES", "InputError", "Loc", "ModelFileError", "OutputError", "ParameterError",
            "QueryError", "ScenarioError", "describe_value", "format_loc", "some", "suggest"]
@@ -67,7 +68,7 @@ CODES: dict[str, str] = {
 }
 
 
-def format_loc(loc: Iterable) -> str:
+def format_loc(loc: Loc) -> str:
     """Render a location as ``tasks[3].requires[1]``."""
     out = ""
     for part in loc:
@@ -88,10 +89,10 @@ class InputError(ValueError):
     #: The code a subclass raises when none is given.
     default_code = "invalid_input"
 
-    def __init__(self, message: str, loc: Iterable = (), source: str | None = None, *,
-                 code: str | None = None):
+    def __init__(self, message: str, loc: Loc = (), source: str | None = None, *,
+                 code: str | None = None) -> None:
         self.message = message
-        self.loc = tuple(loc)
+        self.loc: Loc = tuple(loc)
         self.source = source
         self.code = code or self.default_code
         if self.code not in CODES:  # a typo here would break the documented contract
@@ -102,18 +103,18 @@ class InputError(ValueError):
         parts = [p for p in (self.source, format_loc(self.loc)) if p]
         return ": ".join([*parts, self.message])
 
-    def _copy(self, loc: tuple, source: str | None) -> InputError:
+    def _copy(self, loc: Loc, source: str | None) -> InputError:
         return type(self)(self.message, loc, source, code=self.code)
 
     def located(self, source: str) -> InputError:
         """The same error, attributed to ``source`` (a file, an option)."""
         return self._copy(self.loc, source)
 
-    def within(self, *prefix) -> InputError:
+    def within(self, *prefix: str | int) -> InputError:
         """The same error, its location under ``prefix`` (``within("tasks", 2)``)."""
         return self._copy(tuple(prefix) + self.loc, self.source)
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         """``{"code", "loc", "message"}``: what the service answers."""
         return {"code": self.code, "loc": list(self.loc), "message": self.message}
 
@@ -161,7 +162,7 @@ def some(names: list[str], shown: int = 20) -> str:
     return ", ".join(names[:shown]) + (f" ... ({more} more)" if more > 0 else "")
 
 
-def describe_value(value, limit: int = 40) -> str:
+def describe_value(value: object, limit: int = 40) -> str:
     """A value as a message quotes it: its repr, cut to ``limit`` characters.
 
     Containers are rendered only as far as the limit needs, never whole: a
@@ -172,11 +173,12 @@ def describe_value(value, limit: int = 40) -> str:
     return text if len(text) <= limit else text[:limit - 3] + "..."
 
 
-def _short_repr(value, budget: int, depth: int) -> str:
+def _short_repr(value: object, budget: int, depth: int) -> str:
     if depth > 3:
         return "..."
     if isinstance(value, dict):
-        parts, used = [], 0
+        parts: list[str] = []
+        used = 0
         for k, v in value.items():
             part = f"{_short_repr(k, budget, depth + 1)}: {_short_repr(v, budget, depth + 1)}"
             parts.append(part)
@@ -185,7 +187,8 @@ def _short_repr(value, budget: int, depth: int) -> str:
                 break
         return "{" + ", ".join(parts) + "}"
     if isinstance(value, list | tuple):
-        parts, used = [], 0
+        parts = []
+        used = 0
         for v in value:
             parts.append(_short_repr(v, budget, depth + 1))
             used += len(parts[-1]) + 2

@@ -12,13 +12,16 @@ from __future__ import annotations
 
 import copy
 import json
-from collections.abc import Callable
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from functools import cached_property
 from numbers import Integral, Real
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
+from ._arrays import F64, I64
 from ._io_hooks import Persistent
 from ._lazy import lazy_module
 from .allocation import (
@@ -28,6 +31,7 @@ from .allocation import (
     RECALL_FLOOR,
     Allocation,
     BatchAllocation,
+    FeatureRows,
     coverage,
     demand_of,
     oracle_sets,
@@ -43,7 +47,7 @@ from .contextual import (
     robot_distances,
     robot_domains,
 )
-from .cue import CueModel
+from .cue import CueModel, FleetArgs
 from .encoding import (
     capability_matrix,
     normalize_rows,
@@ -52,25 +56,38 @@ from .encoding import (
     task_input_rows,
 )
 from .errors import InputError, ModelFileError, QueryError
-from .names import unknown
+from .names import FeatureSetLike, unknown
 from .nearest import best_units
 from .params import (
     MAX_ITERATIONS,
     MAX_SIDE,
+    Constraint,
     Interval,
     Options,
     ParamsMixin,
     check_choice,
     check_param,
 )
-from .query import ANSWERED_KINDS, Query
+from .query import ANSWERED_KINDS, Query, QueryLike
 from .scenario import Robot, Scenario, as_scenario
-from .som import ALGORITHMS, RANDOM_STATE, SelfOrganizingMap, _not_fitted, lattice_shape
+from .som import (
+    ALGORITHMS,
+    RANDOM_STATE,
+    RandomState,
+    SelfOrganizingMap,
+    _not_fitted,
+    lattice_shape,
+)
 from .sparse import SparseRows, dense_row, take_rows
 from .teams import MAX_TEAM, smallest_team
 
-_key_kernels = lazy_module("socm.core._kernels.keys")
-_cue_kernels = lazy_module("socm.core._kernels.cues")
+if TYPE_CHECKING:
+    from ._kernels import cues as _cue_kernels
+    from ._kernels import keys as _key_kernels
+    from ._kernels.keys import Learned
+else:
+    _key_kernels = lazy_module("socm.core._kernels.keys")
+    _cue_kernels = lazy_module("socm.core._kernels.cues")
 
 __all__ = ["SOCM"]
 
@@ -79,7 +96,7 @@ WEIGHT_SLACK = 1e-9
 #: Candidate tasks a cue's allocation lists, at most (those of probability >= 0.01).
 MAX_CANDIDATES = 10
 #: ``max_team``: the largest coalition tried (k of kWTA).
-MAX_TEAM_RANGE = [Interval(Integral, 1, None)]
+MAX_TEAM_RANGE: list[Constraint] = [Interval(Integral, 1, None)]
 
 
 class SOCM(ParamsMixin, Persistent):
@@ -127,6 +144,12 @@ class SOCM(ParamsMixin, Persistent):
     #: The model-file format this class writes (``socm.io.modelfile``).
     file_format = "socm-model"
 
+    scenario_: Scenario
+    map_: SelfOrganizingMap
+    task_bmus_: I64
+    labels_: I64
+    domains_: I64
+
     _parameter_constraints = {
         "rows": [None, Interval(Integral, 1, MAX_SIDE)],
         "cols": [None, Interval(Integral, 1, MAX_SIDE)],
@@ -139,9 +162,10 @@ class SOCM(ParamsMixin, Persistent):
         "algorithm": [Options(ALGORITHMS)],
     }
 
-    def __init__(self, rows=None, cols=None, *, iterations=2000, sigma0=5.0, eta0=0.1,
-                 random_state=None, domains: DomainMode = "unit", qe_interval=None,
-                 algorithm="online"):
+    def __init__(self, rows: int | None = None, cols: int | None = None, *,
+                 iterations: int = 2000, sigma0: float = 5.0, eta0: float = 0.1,
+                 random_state: RandomState = None, domains: DomainMode = "unit",
+                 qe_interval: int | None = None, algorithm: str = "online") -> None:
         self.rows = rows
         self.cols = cols
         self.iterations = iterations
@@ -167,7 +191,7 @@ class SOCM(ParamsMixin, Persistent):
 
     def fit(self, scenario: Scenario | str | Path,
             progress: Callable[[int, int], None] | None = None,
-            sample: np.ndarray | None = None) -> SOCM:
+            sample: ArrayLike | None = None) -> SOCM:
         """Learn the tasks of ``scenario`` and build the contextual map and domains.
 
         ``scenario`` is a :class:`Scenario`, a built-in name (``"paper"``) or a
@@ -181,7 +205,7 @@ class SOCM(ParamsMixin, Persistent):
         return self._build()
 
     def train_map(self, scenario: Scenario, progress: Callable[[int, int], None] | None = None,
-                  sample: np.ndarray | None = None) -> SelfOrganizingMap:
+                  sample: ArrayLike | None = None) -> SelfOrganizingMap:
         """The feature map alone, trained as :meth:`fit` trains it (this model is not
         changed): what ensemble members train in parallel."""
         X = task_input_rows(scenario)
@@ -189,8 +213,9 @@ class SOCM(ParamsMixin, Persistent):
         return self.make_map(scenario).fit(train, progress=progress)
 
     @classmethod
-    def from_weights(cls, scenario: Scenario, weights: np.ndarray,
-                     qe_history: np.ndarray | None = None, params: dict | None = None) -> SOCM:
+    def from_weights(cls, scenario: Scenario, weights: ArrayLike,
+                     qe_history: ArrayLike | None = None, params: Mapping[str, Any] | None = None
+                     ) -> SOCM:
         """A fitted model from trained weights (rows, cols, dim), e.g. read from a file."""
         model = cls(**(params or {}))
         som = model.make_map(scenario)
@@ -234,29 +259,30 @@ class SOCM(ParamsMixin, Persistent):
         return self
 
     @cached_property
-    def _recall(self) -> np.ndarray:
+    def _recall(self) -> F64:
         """Each unit's neighbourhood share of every feature (associative recall), and
         a last row of zeros: what a query that states a whole learned task recalls."""
         shares = neighbourhood_recall(self.map_.weights_, len(self.scenario_.tasks))
         return np.vstack([shares, np.zeros((1, shares.shape[1]))])
 
     @cached_property
-    def _learned(self):
+    def _learned(self) -> tuple[Learned, Learned]:
         """What the kernels need to treat a requirement list that is exactly a learned
         task's as that task (``_kernels.keys._source``); and the same with no tasks, for
         queries that are tasks already."""
-        weights = np.random.default_rng(0).random(self._requirements.shape[1]) + 1.0
+        n_features: int = self._requirements.shape[1]
+        weights = np.random.default_rng(0).random(n_features) + 1.0
         zero_row = len(self._recall) - 1
-        nothing = np.zeros((0, self._requirements.shape[1]))
+        nothing = np.zeros((0, n_features))
         return ((*_key_kernels.row_table(self._requirements, weights), self.task_bmus_, zero_row),
                 (*_key_kernels.row_table(nothing, weights), self.task_bmus_, zero_row))
 
-    def _learned_task(self, stated: np.ndarray) -> np.ndarray:
+    def _learned_task(self, stated: F64) -> I64:
         """For each requirement row, the first learned task with exactly these
         requirements, or -1: such a query is that task, stated as a list."""
         return _key_kernels.same_rows(np.ascontiguousarray(stated), *self._learned[0][:4])
 
-    def with_robots(self, robots) -> SOCM:
+    def with_robots(self, robots: Iterable[Robot | dict[str, Any]]) -> SOCM:
         """This fitted model with another fleet: a new model sharing the trained map.
 
         ``robots``: :class:`Robot` objects or mappings ``{name, capabilities}``,
@@ -268,7 +294,7 @@ class SOCM(ParamsMixin, Persistent):
         other.scenario_ = self.scenario_.with_robots(robots)
         return other._build_fleet()
 
-    def add_robot(self, robot: Robot | dict) -> SOCM:
+    def add_robot(self, robot: Robot | dict[str, Any]) -> SOCM:
         """:meth:`with_robots` with ``robot`` added at the end."""
         self._check_fitted()
         return self.with_robots([*self.scenario_.robots, robot])
@@ -279,12 +305,12 @@ class SOCM(ParamsMixin, Persistent):
         self._robot_position(name)
         return self.with_robots([r for r in self.scenario_.robots if r.name != name])
 
-    def update_robot(self, name: str, capabilities) -> SOCM:
+    def update_robot(self, name: str, capabilities: FeatureSetLike) -> SOCM:
         """:meth:`with_robots` with robot ``name``'s capabilities replaced (a camera fails:
         pass the smaller set). ``capabilities`` is a feature set."""
         self._check_fitted()
         i = self._robot_position(name)
-        robots = list(self.scenario_.robots)
+        robots: list[Robot | dict[str, Any]] = list(self.scenario_.robots)
         robots[i] = {"name": name, "capabilities": capabilities}
         return self.with_robots(robots)
 
@@ -305,7 +331,7 @@ class SOCM(ParamsMixin, Persistent):
         return other
 
     @property
-    def robot_distances_(self) -> np.ndarray:
+    def robot_distances_(self) -> F64:
         """(units, robots): the distances from each unit to every robot vector that
         decided its domain (section II.D)."""
         return self._robot_distances
@@ -336,7 +362,7 @@ class SOCM(ParamsMixin, Persistent):
             raise _not_fitted(f"this {type(self).__name__} is not fitted yet; call fit first")
 
     # -- model files ----------------------------------------------------------------------
-    def to_arrays(self) -> dict[str, np.ndarray]:
+    def to_arrays(self) -> dict[str, NDArray[Any]]:
         """The model-file members this class writes (``socm.io`` adds format and version)."""
         self._check_fitted()
         return {"weights": self.map_.weights_, "qe_history": self.map_.qe_history_,
@@ -344,7 +370,8 @@ class SOCM(ParamsMixin, Persistent):
                 "scenario": np.array(self.scenario_.to_json())}
 
     @classmethod
-    def from_arrays(cls, arrays: dict, scenario: Scenario, params: dict) -> SOCM:
+    def from_arrays(cls, arrays: Mapping[str, NDArray[Any]], scenario: Scenario,
+                    params: dict[str, Any]) -> SOCM:
         """A model from :meth:`to_arrays`' members, ``params`` checked against the
         constraint table, the weights against the scenario."""
         _check_file_params(cls, params)
@@ -354,18 +381,22 @@ class SOCM(ParamsMixin, Persistent):
         return cls.from_weights(scenario, weights, qe_history, params)
 
     # -- queries --------------------------------------------------------------------------
-    def _query(self, query, keywords: dict) -> Query:
+    def _query(self, query: QueryLike | None, task: str | None, symbol: str | None,
+               requires: FeatureSetLike | None, cue: FeatureSetLike | None) -> Query:
         """The query of ``allocate`` and friends, parsed and checked against the scenario."""
         self._check_fitted()
-        if query is not None and any(v is not None for v in keywords.values()):
+        if query is not None and any(v is not None for v in (task, symbol, requires, cue)):
             raise QueryError("give a Query or keywords, not both", code="invalid_query")
-        q = Query.parse(query) if query is not None else Query.of(**keywords)
+        q = (Query.parse(query) if query is not None
+             else Query.of(task=task, symbol=symbol, requires=requires, cue=cue))
         if q.kind not in ANSWERED_KINDS:
             raise QueryError(f"{q.kind} queries are not answered by this release (use "
                              f"{', '.join(ANSWERED_KINDS)})", (q.kind,), code="invalid_query")
         return q.check(self._task_pos, self._feature_col)
 
-    def query_vector(self, query=None, **keywords) -> tuple[Query, np.ndarray, dict[str, float]]:
+    def query_vector(self, query: QueryLike | None = None, *, task: str | None = None,
+                     symbol: str | None = None, requires: FeatureSetLike | None = None,
+                     cue: FeatureSetLike | None = None) -> tuple[Query, F64, dict[str, float]]:
         """The query, its input vector (eq. 2, not yet normalised) and the
         requirements it states (none for a symbol).
 
@@ -373,27 +404,28 @@ class SOCM(ParamsMixin, Persistent):
         give one keyword: ``task`` (a learned task: symbol and attributes),
         ``symbol`` (symbol code only) or ``requires`` (attribute code only).
         """
-        q = self._query(query, keywords)
+        q = self._query(query, task, symbol, requires, cue)
         scn = self.scenario_
         n_tasks = len(scn.tasks)
-        if q.kind == "task":
+        if q.task_id is not None:  # a task, or its symbol
             i = self._task_pos[q.task_id]
-            return q, dense_row(self._task_inputs, i), dict(scn.tasks[i].requires)
-        x = np.zeros(n_tasks + len(scn.features))
-        if q.kind == "symbol":
-            x[self._task_pos[q.task_id]] = 1.0
+            if q.kind == "task":
+                return q, dense_row(self._task_inputs, i), dict(scn.tasks[i].requires)
+            x = np.zeros(n_tasks + len(scn.features))
+            x[i] = 1.0
             return q, x, {}
+        x = np.zeros(n_tasks + len(scn.features))
         x[n_tasks:] = self._code(q.weights)
         return q, x, q.weights
 
-    def _code(self, weights: dict[str, float]) -> np.ndarray:
+    def _code(self, weights: Mapping[str, float]) -> F64:
         """The attribute code of ``weights`` (eq. 2, not normalised)."""
         out = np.zeros(len(self._feature_col))
         for name, w in weights.items():
             out[self._feature_col[name]] = w
         return out
 
-    def _recall_source(self, bmu: np.ndarray, tasks: np.ndarray | None):
+    def _recall_source(self, bmu: I64, tasks: I64 | None) -> tuple[I64, F64, float, Learned]:
         """Where each query recalls from: rows of a share table, the floor, and the
         learned-task lookup of ``_kernels.keys._source``.
 
@@ -407,23 +439,24 @@ class SOCM(ParamsMixin, Persistent):
             return tasks, self._requirements, 0.0, self._learned[1]
         return bmu, self._recall, RECALL_FLOOR, self._learned[0]
 
-    def _kernel_args(self, bmu: np.ndarray, stated: np.ndarray, tasks: np.ndarray | None):
+    def _kernel_args(self, bmu: I64, stated: F64, tasks: I64 | None
+                     ) -> tuple[F64, I64, F64, I64, F64, F64, F64, float, int, Learned]:
         """The arguments of ``_kernels.keys.associative_keys`` and ``associative_top``."""
         at, table, floor, learned = self._recall_source(bmu, tasks)
         return (np.ascontiguousarray(stated), at, table, bmu, self._robot_distances,
                 self._capabilities, self._demand, floor, DECIMALS, learned)
 
-    def _rank(self, method: str, bmu: np.ndarray, stated: np.ndarray,
-              tasks: np.ndarray | None) -> np.ndarray:
+    def _rank(self, method: str, bmu: I64, stated: F64, tasks: I64 | None) -> I64:
         """Robot order (queries x robots) for one method."""
         if method == "domain":
             return np.argsort(self._robot_distances[bmu], axis=1, kind="stable")
         keys = _key_kernels.associative_keys(*self._kernel_args(bmu, stated, tasks))
         return rank_associative(keys)
 
-    def allocate(self, query=None, *, task=None, symbol=None, requires=None, cue=None,
-                 method: str = "associative", policy: str = "allocate",
-                 max_team: int = MAX_TEAM) -> Allocation:
+    def allocate(self, query: QueryLike | None = None, *, task: str | None = None,
+                 symbol: str | None = None, requires: FeatureSetLike | None = None,
+                 cue: FeatureSetLike | None = None, method: str = "associative",
+                 policy: str = "allocate", max_team: int = MAX_TEAM) -> Allocation:
         """Allocate one query (section III, extended).
 
         Parameters
@@ -449,7 +482,8 @@ class SOCM(ParamsMixin, Persistent):
         scn = self.scenario_
         stated = self._code(given)[None, :]
         names = scn.feature_names
-        candidates = confidence = None
+        candidates: list[dict[str, Any]] | None = None
+        confidence: float | None = None
         if q.kind == "cue":
             order, bmus, keys = self._rank_cues(stated, method)
             order, bmu = order[0], int(bmus[0])
@@ -464,7 +498,7 @@ class SOCM(ParamsMixin, Persistent):
             x = np.concatenate([np.zeros(len(scn.tasks)), completed[0]])
         else:
             bmu = int(best_units(x[None, :], self._wT, self._wsq, normalize=True)[0])
-            tasks = None if q.kind == "requires" else np.array([self._task_pos[q.task_id]])
+            tasks = None if q.task_id is None else np.array([self._task_pos[q.task_id]])
             recalled_row = (self._recalled(bmu, stated, tasks)
                             if method == "associative" or q.kind == "symbol"
                             else np.zeros_like(stated))
@@ -510,12 +544,12 @@ class SOCM(ParamsMixin, Persistent):
         )
 
     @cached_property
-    def _cue_args(self) -> tuple:
+    def _cue_args(self) -> FleetArgs:
         """The cue kernels' arguments after the cues (``CueModel.fleet_args``)."""
         return self._cues.fleet_args(self._task_best, self._task_cover, self.task_bmus_,
                                      self._robot_distances, self._capabilities, self._demand)
 
-    def _rank_cues(self, S: np.ndarray, method: str):
+    def _rank_cues(self, S: F64, method: str) -> tuple[I64, I64, F64]:
         """Robot order, BMU and keys of each cue row of ``S`` (:mod:`socm.core.cue`):
         the BMU is that of the task the cue most likely means. ``method="domain"``:
         the paper's rule on the cue as stated (the owner of its own BMU's domain)."""
@@ -526,15 +560,15 @@ class SOCM(ParamsMixin, Persistent):
             return np.argsort(self._robot_distances[bmu], axis=1, kind="stable"), bmu, keys
         return rank_associative(keys), bmu, keys
 
-    def _recalled(self, bmu: int, stated: np.ndarray, tasks: np.ndarray | None) -> np.ndarray:
+    def _recalled(self, bmu: int, stated: F64, tasks: I64 | None) -> F64:
         """One query's recalled requirements (see :meth:`_recall_source`)."""
         at, table, floor, _ = self._recall_source(np.array([bmu]), tasks)
         if tasks is None and self._learned_task(stated)[0] >= 0:
             return np.zeros_like(stated)  # a learned task, stated whole: nothing to recall
         return recalled_requirements(stated, table[at], floor)
 
-    def _apply_policy(self, policy: str, order: np.ndarray, requirements: dict[str, float],
-                      weights: np.ndarray, missing: list[str], max_team: int
+    def _apply_policy(self, policy: str, order: I64, requirements: dict[str, float],
+                      weights: F64, missing: list[str], max_team: int
                       ) -> tuple[list[str], list[str], list[str]]:
         """The team sent, the requirements it lacks, and those no robot has at the required
         weight (lists of features in the order of ``requirements``, as ``missing``
@@ -545,7 +579,7 @@ class SOCM(ParamsMixin, Persistent):
         required = weights > 0
         capable = self._capabilities >= weights[None, :]
 
-        def in_order(features) -> list[str]:
+        def in_order(features: Iterable[int]) -> list[str]:
             chosen = {names[f] for f in features}
             return [f for f in requirements if f in chosen]
 
@@ -558,8 +592,10 @@ class SOCM(ParamsMixin, Persistent):
         team = smallest_team(weights, capable, order, max_team)
         return [scn.robots[r].name for r in team.members], in_order(team.uncovered), nobody
 
-    def allocate_many(self, requires=None, *, task=None, symbol=None, cue=None,
-                      method: str = "associative") -> BatchAllocation:
+    def allocate_many(self, requires: FeatureRows | None = None, *,
+                      task: Sequence[str] | None = None, symbol: Sequence[str] | None = None,
+                      cue: FeatureRows | None = None, method: str = "associative"
+                      ) -> BatchAllocation:
         """Allocate many queries of one kind at once (the ``allocate`` policy).
 
         Parameters
@@ -585,8 +621,9 @@ class SOCM(ParamsMixin, Persistent):
         robot = _key_kernels.associative_top(*self._kernel_args(bmu, stated, idx))
         return BatchAllocation(robot=robot, bmu=bmu)
 
-    def rank_many(self, requires=None, *, task=None, symbol=None, cue=None,
-                  method: str = "associative") -> np.ndarray:
+    def rank_many(self, requires: FeatureRows | None = None, *,
+                  task: Sequence[str] | None = None, symbol: Sequence[str] | None = None,
+                  cue: FeatureRows | None = None, method: str = "associative") -> I64:
         """Every robot, best first, for each query: shape (n, robots); the
         ``ranking`` of :meth:`allocate` as indices."""
         if cue is not None:
@@ -595,14 +632,15 @@ class SOCM(ParamsMixin, Persistent):
         idx, stated, bmu = self._batch(requires, task, symbol, method)
         return self._rank(method, bmu, stated, idx)
 
-    def complete_many(self, cue) -> tuple[np.ndarray, np.ndarray]:
+    def complete_many(self, cue: FeatureRows) -> tuple[F64, F64]:
         """Each cue completed (n x features: stated weights and recalled shares) and the
         posterior over the learned tasks (n x tasks), as :mod:`socm.core.cue` says."""
         S = self._cue_rows(cue, None, None, None, "associative")
         posterior = self._cues.posterior(S)
         return self._cues.completion(S, posterior), posterior
 
-    def _cue_rows(self, cue, requires, task, symbol, method) -> np.ndarray:
+    def _cue_rows(self, cue: FeatureRows, requires: FeatureRows | None,
+                  task: Sequence[str] | None, symbol: Sequence[str] | None, method: str) -> F64:
         self._check_fitted()
         check_choice("method", method, METHODS)
         if any(v is not None for v in (requires, task, symbol)):
@@ -615,7 +653,8 @@ class SOCM(ParamsMixin, Persistent):
                              ("cue", row), code="empty")
         return S
 
-    def _batch(self, requires, task, symbol, method):
+    def _batch(self, requires: FeatureRows | None, task: Sequence[str] | None,
+               symbol: Sequence[str] | None, method: str) -> tuple[I64 | None, F64, I64]:
         """Validated batch queries: task indices (None for requirements), stated
         rows, BMUs."""
         self._check_fitted()
@@ -636,11 +675,11 @@ class SOCM(ParamsMixin, Persistent):
             return None, stated, bmu
         kind = given[0]
         ids = task if task is not None else symbol
+        assert ids is not None  # exactly one of requires, task and symbol is given
         if isinstance(ids, str):
             raise QueryError(f"{kind} must be a list of task ids, got the string {ids!r}",
                              (kind,), code="wrong_type")
-        idx = np.array([self._task_pos[self._row_query(kind, t, i).task_id]
-                        for i, t in enumerate(ids)], dtype=np.int64)
+        idx = np.array([self._row_task(kind, t, i) for i, t in enumerate(ids)], dtype=np.int64)
         if task is not None:
             rows = take_rows(self._task_inputs, idx)
             return idx, self._requirements[idx], best_units(rows, self._wT, self._wsq,
@@ -650,7 +689,14 @@ class SOCM(ParamsMixin, Persistent):
         return idx, np.zeros((len(idx), len(scn.features))), best_units(
             symbols, self._wT, self._wsq, normalize=True)
 
-    def _row_query(self, kind: str, row, i: int) -> Query:
+    def _row_task(self, kind: str, row: Any, i: int) -> int:
+        """Item ``i`` of a batch of task ids (``kind``: task or symbol) as the task's
+        position; errors at ``(kind, i)``."""
+        task_id = self._row_query(kind, row, i).task_id
+        assert task_id is not None  # a checked task or symbol query names a learned task
+        return self._task_pos[task_id]
+
+    def _row_query(self, kind: str, row: Any, i: int) -> Query:
         """Item ``i`` of a batch as a checked query; errors at ``(kind, i, ...)``."""
         try:
             return Query.of(**{kind: row}).check(self._task_pos, self._feature_col)
@@ -658,7 +704,7 @@ class SOCM(ParamsMixin, Persistent):
             raise type(err)(err.message, (kind, i, *err.loc[1:]), err.source,
                             code=err.code) from None
 
-    def _requirement_rows(self, rows, kind: str = "requires") -> np.ndarray:
+    def _requirement_rows(self, rows: FeatureRows, kind: str = "requires") -> F64:
         """Feature-set rows (an array, or a list of feature sets) as a checked matrix."""
         scn = self.scenario_
         n_features = len(scn.features)
@@ -682,13 +728,14 @@ class SOCM(ParamsMixin, Persistent):
         return R
 
 
-def _unit(x: np.ndarray) -> np.ndarray:
+def _unit(x: F64) -> F64:
     """``x`` scaled to unit length, as :func:`normalize_rows` scales a row (same bits)."""
     norm = np.sqrt(np.add.reduce(x * x))
-    return x / norm if 1e-150 <= norm <= 1e150 else normalize_rows(x[None, :])[0]
+    unit: F64 = x / norm if 1e-150 <= norm <= 1e150 else normalize_rows(x[None, :])[0]
+    return unit
 
 
-def _check_file_params(cls, params: dict) -> None:
+def _check_file_params(cls: type[ParamsMixin], params: object) -> None:
     """A model file's hyperparameters against ``cls``'s constraint table."""
     if not isinstance(params, dict):
         raise ModelFileError("params is not a mapping")
@@ -703,7 +750,7 @@ def _check_file_params(cls, params: dict) -> None:
             raise ModelFileError(f"params: {exc}") from None
 
 
-def _check_qe(qe_history, ndim: int) -> np.ndarray:
+def _check_qe(qe_history: ArrayLike, ndim: int) -> F64:
     """A stored QE history: ``ndim`` dimensions of finite distances, each in [0, 2]
     (inputs and weights lie in the unit cube's positive part)."""
     qe = np.asarray(qe_history, dtype=np.float64)
@@ -714,7 +761,7 @@ def _check_qe(qe_history, ndim: int) -> np.ndarray:
     return qe
 
 
-def _check_weights(weights: np.ndarray, scenario: Scenario, params: dict) -> None:
+def _check_weights(weights: F64, scenario: Scenario, params: Mapping[str, Any]) -> None:
     dim = len(scenario.tasks) + len(scenario.features)
     if weights.ndim != 3 or weights.shape[2] != dim or 0 in weights.shape:
         raise ModelFileError(f"weights of shape {weights.shape} are not a lattice of the "

@@ -14,22 +14,27 @@ is a list of names (weight 1 each) or a mapping name -> weight in (0, 1].
 from __future__ import annotations
 
 import unicodedata
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from numbers import Real
 
 import numpy as np
+from numpy.typing import NDArray
 
-from .errors import InputError, describe_value, some, suggest
+from .errors import InputError, Loc, describe_value, some, suggest
 
-__all__ = ["MAX_NAME", "clean_feature_name", "clean_name", "feature_weights", "unknown",
-           "weight_value"]
+__all__ = ["MAX_NAME", "FeatureSetLike", "clean_feature_name", "clean_name", "feature_weights",
+           "unknown", "weight_value"]
+
+#: A feature set as a caller gives one: feature names, weight 1 each (a single string
+#: is one name), or a mapping name -> weight. :func:`feature_weights` checks it.
+FeatureSetLike = str | Sequence[str] | NDArray[np.str_] | Mapping[str, float]
 
 #: Longest name accepted, in characters.
 MAX_NAME = 200
 _FEATURE_SET = "must be a list of feature names or a mapping feature -> weight"
 
 
-def clean_name(value, what: str = "a name", loc: tuple = ()) -> str:
+def clean_name(value: object, what: str = "a name", loc: Loc = ()) -> str:
     """``value`` as a name (see the module docstring), or an :class:`InputError`."""
     if not isinstance(value, str):
         raise InputError(f"{what} must be a string, got {describe_value(value)}", loc,
@@ -51,7 +56,7 @@ def clean_name(value, what: str = "a name", loc: tuple = ()) -> str:
     return name
 
 
-def clean_feature_name(value, loc: tuple = ()) -> str:
+def clean_feature_name(value: object, loc: Loc = ()) -> str:
     """A feature's name: a name with no ``,`` or ``=``."""
     name = clean_name(value, "a feature name", loc)
     if "," in name or "=" in name:
@@ -60,7 +65,7 @@ def clean_feature_name(value, loc: tuple = ()) -> str:
     return name
 
 
-def weight_value(value, name: str, loc: tuple = ()) -> float:
+def weight_value(value: object, name: str, loc: Loc = ()) -> float:
     """A weight in (0, 1] as a float: Python and NumPy numbers, never booleans."""
     if type(value) is not float and type(value) is not int:  # the common cases skip this
         if isinstance(value, bool | np.bool_) or not isinstance(value, Real | np.number) \
@@ -78,7 +83,8 @@ def weight_value(value, name: str, loc: tuple = ()) -> float:
                      code="out_of_range")
 
 
-def feature_weights(value, *, allow_empty: bool = False, loc: tuple = ()) -> dict[str, float]:
+def feature_weights(value: object, *, allow_empty: bool = False, loc: Loc = ()
+                    ) -> dict[str, float]:
     """A feature set as ``{name: weight}``, in the order given.
 
     ``value`` is a list (or tuple, or 1-D array) of names, weight 1 each; a
@@ -124,12 +130,12 @@ def feature_weights(value, *, allow_empty: bool = False, loc: tuple = ()) -> dic
     return out
 
 
-def _item(loc: tuple, keyed: bool, raw, i: int) -> tuple:
+def _item(loc: Loc, keyed: bool, raw: object, i: int) -> Loc:
     """Where item ``i`` of a feature set is: its name in a mapping, its index in a list."""
     return loc + ((raw if keyed and isinstance(raw, str) else i),)
 
 
-def unknown(kind: str, name: str, known: list[str], loc: tuple = (), listing: bool = True
+def unknown(kind: str, name: str, known: list[str], loc: Loc = (), listing: bool = True
             ) -> InputError:
     """The ``unknown_<kind>`` error for ``name``, with a suggestion and (``listing``) the
     known names."""

@@ -14,12 +14,18 @@ map holds it.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
+from ._arrays import F64, I64
 from ._lazy import lazy_module
-from .sparse import SparseRows, kernel_rows
+from .sparse import Matrix, SparseRows, kernel_rows
 
-_nearest_kernels = lazy_module("socm.core._kernels.nearest")
+if TYPE_CHECKING:
+    from ._kernels import nearest as _nearest_kernels
+else:
+    _nearest_kernels = lazy_module("socm.core._kernels.nearest")
 
 __all__ = ["best_units", "distances", "nearest_row_per_unit"]
 
@@ -27,15 +33,14 @@ __all__ = ["best_units", "distances", "nearest_row_per_unit"]
 _BLOCK_SCORES = 1 << 22
 
 
-def best_units(X, WT: np.ndarray, wsq: np.ndarray, normalize: bool = False, k: int = 1
-               ) -> np.ndarray:
+def best_units(X: Matrix, WT: F64, wsq: F64, normalize: bool = False, k: int = 1) -> I64:
     """Flat index of each row's best-matching unit, shape (n,) (``k=2``: (n, 2), the
     two best). See ``_kernels.nearest.nearest_units``."""
     out = _nearest_kernels.nearest_units(*kernel_rows(X), WT, wsq, normalize, k)
     return out[:, 0] if k == 1 else out
 
 
-def distances(X, WT: np.ndarray, wsq: np.ndarray | None = None) -> np.ndarray:
+def distances(X: Matrix, WT: F64, wsq: F64 | None = None) -> F64:
     """Euclidean distance of every row of ``X`` to every unit, shape (n, units).
 
     With ``wsq`` (the units' squared norms) from the scores
@@ -60,7 +65,7 @@ def distances(X, WT: np.ndarray, wsq: np.ndarray | None = None) -> np.ndarray:
     return np.sqrt(out, out=out)
 
 
-def nearest_row_per_unit(X, WT: np.ndarray) -> np.ndarray:
+def nearest_row_per_unit(X: Matrix, WT: F64) -> I64:
     """For every unit, the index of the nearest row of ``X`` (ties: the first row)."""
     xsq = X.squared_norms() if isinstance(X, SparseRows) else np.einsum("nd,nd->n", X, X)
     return _nearest_kernels.nearest_rows(*kernel_rows(X), WT, xsq)

@@ -16,14 +16,14 @@ mistake gives the same error everywhere.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Collection, Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from .errors import InputError, QueryError, describe_value, suggest
-from .names import clean_name, feature_weights, unknown
+from .errors import InputError, Loc, QueryError, describe_value, suggest
+from .names import FeatureSetLike, clean_name, feature_weights, unknown
 
-__all__ = ["ANSWERED_KINDS", "QUERY_KINDS", "Query"]
+__all__ = ["ANSWERED_KINDS", "QUERY_KINDS", "Query", "QueryLike"]
 
 #: Every kind a query may have, in the order errors list them.
 QUERY_KINDS = ("task", "symbol", "requires", "cue")
@@ -47,8 +47,9 @@ class Query:
 
     # -- building ----------------------------------------------------------------------
     @classmethod
-    def of(cls, *, task=None, symbol=None, requires=None, cue=None, loc: tuple = ()
-           ) -> Query:
+    def of(cls, *, task: str | None = None, symbol: str | None = None,
+           requires: FeatureSetLike | None = None, cue: FeatureSetLike | None = None,
+           loc: Loc = ()) -> Query:
         """From keywords: exactly one of ``task``, ``symbol``, ``requires``, ``cue``."""
         given = {k: v for k, v in (("task", task), ("symbol", symbol), ("requires", requires),
                                    ("cue", cue)) if v is not None}
@@ -60,7 +61,7 @@ class Query:
         return cls._make(kind, value, loc + (kind,))
 
     @classmethod
-    def parse(cls, data: Any, loc: tuple = ()) -> Query:
+    def parse(cls, data: Any, loc: Loc = ()) -> Query:
         """From plain data, as a tasks file or a request body holds it: a task id, or a
         mapping with one key (``{symbol: ID}``, ``{requires: [...]}``, ...)."""
         if isinstance(data, Query):
@@ -113,40 +114,40 @@ class Query:
             raise QueryError(exc.message, loc, code=exc.code) from None
 
     @classmethod
-    def _make(cls, kind: str, value, loc: tuple) -> Query:
+    def _make(cls, kind: str, value: object, loc: Loc) -> Query:
         if kind in _BY_ID:
             return cls(kind, clean_name(value, "a task id", loc))
         return cls(kind, tuple(feature_weights(value, loc=loc).items()))
 
     # -- reading -----------------------------------------------------------------------
+    # (The value's type says which kind of query it is: a task id for ``task`` and
+    # ``symbol``, feature pairs for ``requires`` and ``cue``; :meth:`_make` makes sure.)
     @property
     def task_id(self) -> str | None:
         """The task id of a ``task`` or ``symbol`` query, else ``None``."""
-        return self.value if self.kind in _BY_ID else None
+        return self.value if isinstance(self.value, str) and self.kind in _BY_ID else None
 
     @property
     def weights(self) -> dict[str, float]:
         """The stated features of a ``requires`` or ``cue`` query (``{}`` for the others)."""
-        return {} if self.kind in _BY_ID else dict(self.value)
+        return {} if isinstance(self.value, str) or self.kind in _BY_ID else dict(self.value)
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, str | dict[str, float]]:
         """``{"task": id}``, ``{"symbol": id}``, ``{"requires": {...}}`` or ``{"cue": {...}}``."""
-        return {self.kind: self.value if self.kind in _BY_ID else dict(self.value)}
+        return {self.kind: self.value if isinstance(self.value, str) else dict(self.value)}
 
     def label(self) -> str:
         """A short label: the task id, ``symbol:ID``, ``A+B`` or ``cue:A+B``."""
-        if self.kind == "task":
-            return self.value
-        if self.kind == "symbol":
-            return f"symbol:{self.value}"
+        if isinstance(self.value, str):
+            return self.value if self.kind == "task" else f"symbol:{self.value}"
         joined = "+".join(name for name, _ in self.value)
         return joined if self.kind == "requires" else f"cue:{joined}"
 
-    def check(self, task_ids: list[str] | dict, feature_names: list[str] | dict,
-              loc: tuple = ()) -> Query:
+    def check(self, task_ids: Collection[str], feature_names: Collection[str], loc: Loc = ()
+              ) -> Query:
         """This query, if every name in it is one of the scenario's; else ``unknown_task``
         or ``unknown_feature``, located at ``loc + (kind, ...)``."""
-        if self.kind in _BY_ID:
+        if isinstance(self.value, str):
             if self.value not in task_ids:
                 raise unknown("task", self.value, list(task_ids), loc + (self.kind,))
             return self
@@ -154,3 +155,8 @@ class Query:
             if name not in feature_names:
                 raise unknown("feature", name, list(feature_names), loc + (self.kind, j))
         return self
+
+
+#: A query as a caller gives one: a :class:`Query`, or what :meth:`Query.parse` reads (a
+#: task id, or a mapping with one key: ``{"symbol": ID}``, ``{"requires": [...]}``, ...).
+QueryLike = Query | str | Mapping[str, Any]

@@ -20,7 +20,7 @@ from __future__ import annotations
 import functools
 import json
 import warnings
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable, Sequence
 from importlib import resources
 from pathlib import Path
 from typing import Annotated, Any, Literal
@@ -29,7 +29,7 @@ import yaml
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, ValidationError, model_validator
 
 from . import _io_hooks
-from .errors import InputError, ScenarioError, describe_value, format_loc
+from .errors import InputError, Loc, ScenarioError, describe_value, format_loc
 from .names import clean_feature_name, clean_name, feature_weights, unknown
 
 __all__ = ["BUILTIN", "Feature", "Robot", "Scenario", "ScenarioWarning", "Task",
@@ -111,15 +111,15 @@ class Scenario(_Model):
     def robot_names(self) -> list[str]:
         return [r.name for r in self.robots]
 
-    def with_robots(self, robots: Iterable[Robot | dict]) -> Scenario:
+    def with_robots(self, robots: Iterable[Robot | dict[str, Any]]) -> Scenario:
         """The same features and tasks with another fleet (validated against them)."""
         fleet = validate_robots(robots, self.feature_names)
         return self.model_copy(update={"robots": fleet})
 
-    def to_data(self) -> dict:
+    def to_data(self) -> dict[str, Any]:
         """Plain data in the file format; all-ones weights are written as lists."""
 
-        def features(weights: dict[str, float]):
+        def features(weights: dict[str, float]) -> list[str] | dict[str, float]:
             return list(weights) if all(w == 1.0 for w in weights.values()) else dict(weights)
 
         return {
@@ -132,14 +132,15 @@ class Scenario(_Model):
         }
 
     def to_yaml(self) -> str:
-        return yaml.dump(self.to_data(), Dumper=_DUMPER, sort_keys=False, allow_unicode=True,
-                         width=100)
+        text: str = yaml.dump(self.to_data(), Dumper=_DUMPER, sort_keys=False,
+                              allow_unicode=True, width=100)
+        return text
 
     def to_json(self) -> str:
         return json.dumps(self.to_data(), ensure_ascii=False, separators=(",", ":"))
 
 
-def _unique(items, kind: str, attr: str, what: str) -> None:
+def _unique(items: Sequence[BaseModel], kind: str, attr: str, what: str) -> None:
     seen: dict[str, int] = {}
     for i, item in enumerate(items):
         key = getattr(item, attr)
@@ -149,7 +150,8 @@ def _unique(items, kind: str, attr: str, what: str) -> None:
         seen[key] = i
 
 
-def _check_features(items, kind: str, field: str, names: list[str]) -> None:
+def _check_features(items: Sequence[BaseModel], kind: str, field: str, names: list[str]
+                    ) -> None:
     known = set(names)
     for i, item in enumerate(items):
         for j, feature in enumerate(getattr(item, field)):
@@ -157,12 +159,13 @@ def _check_features(items, kind: str, field: str, names: list[str]) -> None:
                 raise unknown("feature", feature, names, (kind, i, field, j), listing=False)
 
 
-def _check_robots(robots, names: list[str]) -> None:
+def _check_robots(robots: Sequence[Robot], names: list[str]) -> None:
     _unique(robots, "robots", "name", "robot name")
     _check_features(robots, "robots", "capabilities", names)
 
 
-def validate_robots(robots: Iterable[Robot | dict], feature_names: list[str]) -> list[Robot]:
+def validate_robots(robots: Iterable[Robot | dict[str, Any]], feature_names: list[str]
+                    ) -> list[Robot]:
     """A fleet as a list of :class:`Robot`: each valid, names unique, every capability a
     known feature. Errors are located as ``robots[i]...``."""
     if isinstance(robots, str | bytes | dict) or not isinstance(robots, Iterable):
@@ -179,7 +182,7 @@ def validate_robots(robots: Iterable[Robot | dict], feature_names: list[str]) ->
     return fleet
 
 
-def _robot(data, loc: tuple) -> Robot:
+def _robot(data: object, loc: Loc) -> Robot:
     """A robot from plain data, checked by the same rules as :class:`Robot` (directly: a
     fleet may change every second, and this is a quarter of pydantic's cost)."""
     if not isinstance(data, dict):
@@ -263,6 +266,11 @@ def builtin(name: str) -> Scenario:
     return validate_scenario(yaml.safe_load(text), name)
 
 
+#: ``read_file(path) -> Scenario``: reading a scenario file is :mod:`socm.io`'s part (core
+#: never imports io), so io installs its reader here when it is imported.
+read_file: Callable[[Path], Scenario] | None = None
+
+
 def as_scenario(source: Scenario | str | Path) -> Scenario:
     """A :class:`Scenario`, a built-in scenario's name, or a path to a scenario file."""
     if isinstance(source, Scenario):
@@ -272,4 +280,4 @@ def as_scenario(source: Scenario | str | Path) -> Scenario:
     if not isinstance(source, str | Path):
         raise ScenarioError(f"a scenario is a Scenario, a built-in name ({', '.join(BUILTIN)}) "
                             f"or a path, got {describe_value(source)}", code="wrong_type")
-    return _io_hooks.need(_io_hooks.read_scenario)(Path(source))
+    return _io_hooks.need(read_file)(Path(source))

@@ -13,21 +13,30 @@ import math
 import sys
 from collections.abc import Callable
 from numbers import Integral, Real
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
+from numpy.typing import ArrayLike
 
+from ._arrays import F64, I64
 from ._lazy import lazy_module
 from .errors import ParameterError
 from .nearest import best_units, distances
-from .params import MAX_ITERATIONS, MAX_SIDE, Interval, Options, ParamsMixin
-from .sparse import SparseRows, kernel_rows
+from .params import MAX_ITERATIONS, MAX_SIDE, Constraint, Interval, Options, ParamsMixin
+from .sparse import Matrix, SparseRows, kernel_rows
 
-_training_kernels = lazy_module("socm.core._kernels.training")
-_batch_kernels = lazy_module("socm.core._kernels.batch")
-_nearest_kernels = lazy_module("socm.core._kernels.nearest")
+if TYPE_CHECKING:
+    from ._kernels import batch as _batch_kernels
+    from ._kernels import nearest as _nearest_kernels
+    from ._kernels import training as _training_kernels
+else:
+    _training_kernels = lazy_module("socm.core._kernels.training")
+    _batch_kernels = lazy_module("socm.core._kernels.batch")
+    _nearest_kernels = lazy_module("socm.core._kernels.nearest")
 
 __all__ = [
     "NotFittedError",
+    "RandomState",
     "SelfOrganizingMap",
     "lattice_shape",
     "sigma",
@@ -38,7 +47,9 @@ __all__ = [
 #: Training rules: the paper's online updates, or Kohonen's batch map.
 ALGORITHMS = ("online", "batch")
 #: What ``random_state`` may be: a seed, a generator, or None (fresh entropy).
-RANDOM_STATE = [None, Interval(Integral, 0, None), np.random.Generator, np.random.SeedSequence]
+RandomState = int | np.random.Generator | np.random.SeedSequence | None
+RANDOM_STATE: list[Constraint] = [None, Interval(Integral, 0, None), np.random.Generator,
+                                  np.random.SeedSequence]
 #: Weight entries updated at once by the batch map (a block of dimensions x all units).
 _BLOCK_ENTRIES = 1 << 22
 
@@ -60,9 +71,11 @@ def tau1(iterations: int, sigma0: float) -> float:
     return iterations / math.log(sigma0)
 
 
-def sigma(n, iterations: int, sigma0: float):
-    """Neighbourhood radius ``sigma(n) = sigma0 exp(-n / tau1)`` (eq. 6)."""
-    return sigma0 * np.exp(-np.asarray(n, dtype=float) / tau1(iterations, sigma0))
+def sigma(n: ArrayLike, iterations: int, sigma0: float) -> F64 | np.float64:
+    """Neighbourhood radius ``sigma(n) = sigma0 exp(-n / tau1)`` (eq. 6), for each
+    iteration ``n`` (one number for one iteration)."""
+    radius: F64 = sigma0 * np.exp(-np.asarray(n, dtype=float) / tau1(iterations, sigma0))
+    return radius
 
 
 class NotFittedError(ValueError, AttributeError):
@@ -73,7 +86,7 @@ class NotFittedError(ValueError, AttributeError):
     """
 
 
-_SKLEARN_NOT_FITTED: dict[type, type] = {}
+_SKLEARN_NOT_FITTED: dict[type, type[NotFittedError]] = {}
 
 
 def _not_fitted(message: str) -> NotFittedError:
@@ -88,13 +101,14 @@ def _not_fitted(message: str) -> NotFittedError:
         return NotFittedError(message)
     both = _SKLEARN_NOT_FITTED.get(base)
     if both is None:
-        both = type("NotFittedError", (NotFittedError, base),
-                    {"__module__": __name__, "__qualname__": "NotFittedError"})
+        both = cast(type[NotFittedError],  # (type() makes a subclass of both bases)
+                    type("NotFittedError", (NotFittedError, base),
+                         {"__module__": __name__, "__qualname__": "NotFittedError"}))
         _SKLEARN_NOT_FITTED[base] = both
     return both(message)
 
 
-def _as_matrix(X, name: str = "X") -> np.ndarray | SparseRows:
+def _as_matrix(X: ArrayLike | SparseRows, name: str = "X") -> Matrix:
     """Validate a 2-D finite float matrix at the boundary (scikit-learn's wording).
 
     :class:`~socm.core.sparse.SparseRows` (what :class:`~socm.SOCM` passes) is
@@ -168,8 +182,15 @@ class SelfOrganizingMap(ParamsMixin):
     n_features_in_ : int
     """
 
-    def __init__(self, rows=None, cols=None, iterations=2000, sigma0=5.0, eta0=0.1,
-                 qe_interval=50, random_state=None, algorithm="online"):
+    weights_: F64
+    qe_history_: F64
+    n_features_in_: int
+    _wT: F64
+    _wT_of: F64
+
+    def __init__(self, rows: int | None = None, cols: int | None = None, iterations: int = 2000,
+                 sigma0: float = 5.0, eta0: float = 0.1, qe_interval: int = 50,
+                 random_state: RandomState = None, algorithm: str = "online") -> None:
         self.rows = rows
         self.cols = cols
         self.iterations = iterations
@@ -190,7 +211,7 @@ class SelfOrganizingMap(ParamsMixin):
         "algorithm": [Options(ALGORITHMS)],
     }
 
-    def __sklearn_tags__(self):
+    def __sklearn_tags__(self) -> Any:  # scikit-learn's Tags (scikit-learn has no types)
         # Only scikit-learn's own tooling calls this, so the import stays optional.
         from sklearn.utils import Tags, TargetTags, TransformerTags
 
@@ -206,11 +227,11 @@ class SelfOrganizingMap(ParamsMixin):
         if (self.rows is None) != (self.cols is None):
             raise ParameterError("give both rows and cols, or neither (to size the lattice by "
                                  "eq. 1)", ("rows",), code="invalid_input")
-        if self.rows is None:
+        if self.rows is None or self.cols is None:
             return lattice_shape(n_samples * n_features)
         return int(self.rows), int(self.cols)
 
-    def initial_state(self, n_samples: int, n_features: int) -> tuple[np.ndarray, np.ndarray]:
+    def initial_state(self, n_samples: int, n_features: int) -> tuple[F64, I64]:
         """The weights and input order that ``fit`` draws from ``random_state``.
 
         Weights are uniform in [0, 1) (section II.A), drawn unit by unit (the
@@ -231,7 +252,8 @@ class SelfOrganizingMap(ParamsMixin):
         order = rng.integers(0, n_samples, size=self.iterations)
         return _as_lattice(WT, rows, cols), order
 
-    def fit(self, X, y=None, initial_weights=None, order=None,
+    def fit(self, X: ArrayLike | SparseRows, y: object = None,
+            initial_weights: ArrayLike | None = None, order: ArrayLike | None = None,
             progress: Callable[[int, int], None] | None = None) -> SelfOrganizingMap:
         """Train for ``iterations`` online steps, or batch epochs (see ``algorithm``).
 
@@ -281,7 +303,8 @@ class SelfOrganizingMap(ParamsMixin):
         self.n_features_in_ = n_features
         return self
 
-    def _fit_online(self, X, WT, rows, cols, order, progress) -> np.ndarray:
+    def _fit_online(self, X: Matrix, WT: F64, rows: int, cols: int, order: I64,
+                    progress: Callable[[int, int], None] | None) -> F64:
         """The paper's rule, eqs. 3-9, in place on ``WT``; returns the QE history.
 
         Sparse inputs (large ones) are trained from their dense rows, and their QE
@@ -291,8 +314,8 @@ class SelfOrganizingMap(ParamsMixin):
         more than the training.
         """
         sparse = X if isinstance(X, SparseRows) else None
-        if sparse is not None:
-            X = sparse.toarray()  # every update touches every dimension: dense rows
+        # every update touches every dimension: dense rows
+        dense = X.toarray() if isinstance(X, SparseRows) else X
         N = self.iterations
         interval = self.qe_interval
         qe = np.empty(math.ceil(N / interval) if interval else 0)
@@ -302,7 +325,7 @@ class SelfOrganizingMap(ParamsMixin):
         records = set(range(interval, N, interval)) if sparse is not None and interval else set()
         start = 0
         for stop in sorted(reports | records | {N}):
-            _training_kernels.train_online(WT, rows, cols, X, order, start, stop, N,
+            _training_kernels.train_online(WT, rows, cols, dense, order, start, stop, N,
                                            float(self.sigma0), float(self.eta0), t1,
                                            0 if sparse is not None else interval, qe)
             if sparse is not None and interval and (stop in records or stop == N):
@@ -314,7 +337,8 @@ class SelfOrganizingMap(ParamsMixin):
             start = stop
         return qe
 
-    def _fit_batch(self, X, WT, rows, cols, progress) -> np.ndarray:
+    def _fit_batch(self, X: Matrix, WT: F64, rows: int, cols: int,
+                   progress: Callable[[int, int], None] | None) -> F64:
         """Kohonen's batch map, ``iterations`` epochs, in place on ``WT`` (see the class
         docstring); returns the QE history.
 
@@ -330,7 +354,7 @@ class SelfOrganizingMap(ParamsMixin):
         Q = kernel_rows(X)
         grid = (np.arange(rows), np.arange(cols))
         step = max(1, _BLOCK_ENTRIES // units)
-        qe = []
+        qe: list[float] = []
         bmu = _batch_bmus(X, WT)
         for e in range(N):
             two_s2 = 2.0 * float(sigma(e, N, float(self.sigma0))) ** 2  # eq. 6
@@ -355,7 +379,7 @@ class SelfOrganizingMap(ParamsMixin):
         return np.array(qe, dtype=np.float64)
 
     # -- using a fitted map ------------------------------------------------------------
-    def _fitted_matrix(self, X) -> np.ndarray:
+    def _fitted_matrix(self, X: ArrayLike | SparseRows) -> Matrix:
         if not hasattr(self, "weights_"):
             raise _not_fitted(f"this {type(self).__name__} is not fitted yet; call fit first")
         X = _as_matrix(X)
@@ -365,35 +389,36 @@ class SelfOrganizingMap(ParamsMixin):
         return X
 
     @property
-    def codebook_(self) -> np.ndarray:
+    def codebook_(self) -> F64:
         """The weights as a (units, n_features) matrix, units in row-major order."""
         return self.weights_.reshape(-1, self.weights_.shape[-1])
 
-    def _codebook_T(self) -> np.ndarray:
+    def _codebook_T(self) -> F64:
         """The dimension-major codebook (dim, units), as the kernels read it: the array
         training filled, or a copy when ``weights_`` was set by hand."""
         if getattr(self, "_wT_of", None) is not self.weights_:
             self._wT, self._wT_of = _dimension_major(self.weights_), self.weights_
         return self._wT
 
-    def _squared_norms(self) -> np.ndarray:
+    def _squared_norms(self) -> F64:
         """``||w_u||^2`` of every unit."""
         return _squared_norms(self._codebook_T())
 
-    def transform(self, X) -> np.ndarray:
+    def transform(self, X: ArrayLike | SparseRows) -> F64:
         """Euclidean distance of each sample to every unit, shape (n_samples, units)."""
         X = self._fitted_matrix(X)
         return distances(X, self._codebook_T())
 
-    def fit_transform(self, X, y=None, **fit_params) -> np.ndarray:
+    def fit_transform(self, X: ArrayLike | SparseRows, y: object = None, **fit_params: Any
+                      ) -> F64:
         return self.fit(X, **fit_params).transform(X)
 
-    def predict(self, X) -> np.ndarray:
+    def predict(self, X: ArrayLike | SparseRows) -> I64:
         """Flat (row-major) index of each sample's best-matching unit (eq. 3)."""
         X = self._fitted_matrix(X)
         return best_units(X, self._codebook_T(), self._squared_norms())
 
-    def quantization_error(self, X) -> float:
+    def quantization_error(self, X: ArrayLike | SparseRows) -> float:
         """Mean distance of the samples to their BMU weights (eq. 10)."""
         X = self._fitted_matrix(X)
         WT = self._codebook_T()
@@ -402,7 +427,7 @@ class SelfOrganizingMap(ParamsMixin):
             return float(_batch_kernels.mean_distance_to(*kernel_rows(X), WT, bmu))
         return float(_training_kernels.mean_quantization_error(WT, X))
 
-    def topographic_error(self, X) -> float:
+    def topographic_error(self, X: ArrayLike | SparseRows) -> float:
         """Share of samples whose two best units are not lattice neighbours (8-neighbourhood)."""
         X = self._fitted_matrix(X)
         if self.codebook_.shape[0] < 2:
@@ -413,18 +438,18 @@ class SelfOrganizingMap(ParamsMixin):
         return float(apart.mean())
 
 
-def _as_lattice(WT: np.ndarray, rows: int, cols: int) -> np.ndarray:
+def _as_lattice(WT: F64, rows: int, cols: int) -> F64:
     """A dimension-major block ``WT`` (dims, units) seen as (rows, cols, dims), no copy."""
     return WT.T.reshape(rows, cols, WT.shape[0])
 
 
-def _dimension_major(weights: np.ndarray) -> np.ndarray:
+def _dimension_major(weights: F64) -> F64:
     """(rows, cols, dim) weights as a C-ordered (dim, units) array: the array itself
     when ``weights`` is already a view of one, a copy otherwise."""
     return np.ascontiguousarray(weights.reshape(-1, weights.shape[-1]).T)
 
 
-def _batch_bmus(X, WT: np.ndarray) -> np.ndarray:
+def _batch_bmus(X: Matrix, WT: F64) -> I64:
     """All inputs' BMUs for the batch map: blocked BLAS products for dense inputs, the
     sparse kernel for sparse ones (each the faster there)."""
     wsq = _squared_norms(WT)
@@ -433,7 +458,7 @@ def _batch_bmus(X, WT: np.ndarray) -> np.ndarray:
     return _nearest_kernels.blas_nearest_units(X, WT, wsq)
 
 
-def _squared_norms(WT: np.ndarray) -> np.ndarray:
+def _squared_norms(WT: F64) -> F64:
     """``||w_u||^2`` of every unit, summed as NumPy sums a unit-major row (so near-ties
     between units break as they always have), a block of units at a time."""
     dim, units = WT.shape

@@ -9,11 +9,15 @@ among teams of the same size, the first in rank order wins.
 
 from __future__ import annotations
 
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from itertools import combinations
 from math import comb
 
 import numpy as np
+from numpy.typing import ArrayLike
+
+from ._arrays import F64, I64
 
 __all__ = ["MAX_TEAM", "Team", "smallest_team"]
 
@@ -36,8 +40,8 @@ class Team:
         return not self.uncovered
 
 
-def smallest_team(required: np.ndarray, capable: np.ndarray, ranking, max_size: int = MAX_TEAM
-                  ) -> Team:
+def smallest_team(required: ArrayLike, capable: ArrayLike, ranking: Sequence[int] | I64,
+                  max_size: int = MAX_TEAM) -> Team:
     """The smallest team, in rank order, whose members together have every requirement.
 
     Parameters
@@ -66,12 +70,12 @@ def smallest_team(required: np.ndarray, capable: np.ndarray, ranking, max_size: 
     if max_size < 1:
         raise ValueError(f"max_size must be >= 1, got {max_size}")
     weight = np.asarray(required, dtype=np.float64)
-    required = weight > 0
-    capable = np.asarray(capable, dtype=bool)
-    need = np.flatnonzero(required)
-    impossible = tuple(int(f) for f in need[~capable[:, need].any(axis=0)])
+    req = weight > 0
+    cap = np.asarray(capable, dtype=bool)
+    need = np.flatnonzero(req)
+    impossible = tuple(int(f) for f in need[~cap[:, need].any(axis=0)])
     target = _mask(set(need.tolist()) - set(impossible))
-    masks = {int(r): _mask(np.flatnonzero(capable[r] & required))
+    masks = {int(r): _mask(np.flatnonzero(cap[r] & req))
              for r in ranking}
     useful = [r for r in (int(r) for r in ranking) if masks[r]]
     if target == 0:  # no robot has any of the requirements: nobody can help
@@ -85,21 +89,21 @@ def smallest_team(required: np.ndarray, capable: np.ndarray, ranking, max_size: 
     return _team(_greedy(useful, masks, target, max_size, weight), masks, need, impossible)
 
 
-def _mask(bits) -> int:
+def _mask(bits: Iterable[int]) -> int:
     out = 0
     for b in bits:
         out |= 1 << int(b)
     return out
 
 
-def _union(masks: dict, team) -> int:
+def _union(masks: dict[int, int], team: Iterable[int]) -> int:
     out = 0
     for r in team:
         out |= masks[r]
     return out
 
 
-def _greedy(useful: list[int], masks: dict, target: int, max_size: int, weight: np.ndarray
+def _greedy(useful: list[int], masks: dict[int, int], target: int, max_size: int, weight: F64
             ) -> tuple[int, ...]:
     """Set cover by largest newly covered requirement weight, ties to the better rank;
     the team is returned in rank order."""
@@ -118,12 +122,13 @@ def _greedy(useful: list[int], masks: dict, target: int, max_size: int, weight: 
     return tuple(sorted(team, key=useful.index))
 
 
-def _weight(mask: int, weight: np.ndarray) -> float:
+def _weight(mask: int, weight: F64) -> float:
     """Total weight of the features in ``mask``."""
     return float(sum(weight[f] for f in range(mask.bit_length()) if (mask >> f) & 1))
 
 
-def _team(team, masks: dict, need: np.ndarray, impossible) -> Team:
+def _team(team: tuple[int, ...], masks: dict[int, int], need: I64, impossible: tuple[int, ...]
+          ) -> Team:
     have = _union(masks, team)
     uncovered = tuple(int(f) for f in need if not (have >> int(f)) & 1)
     return Team(tuple(team), uncovered, impossible)

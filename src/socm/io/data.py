@@ -16,8 +16,9 @@ from __future__ import annotations
 
 import json
 import re
+from collections.abc import Hashable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import yaml
 
@@ -39,12 +40,19 @@ MAX_NODES = 5_000_000
 MAX_DIGITS = 400
 
 
-class _Loader(getattr(yaml, "CSafeLoader", yaml.SafeLoader)):
+if TYPE_CHECKING:  # libyaml's has the same constructors and resolvers
+    _SafeLoader = yaml.SafeLoader
+else:
+    _SafeLoader = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+
+
+class _Loader(_SafeLoader):
     """The safe loader (libyaml's where PyYAML has it), refusing a key given twice."""
 
-    def construct_mapping(self, node, deep=False):
+    def construct_mapping(self, node: yaml.MappingNode, deep: bool = False
+                          ) -> dict[Hashable, Any]:
         if isinstance(node, yaml.MappingNode):
-            first = {}
+            first: dict[Any, int] = {}  # each key (any YAML value) and its line
             for key_node, _ in node.value:
                 if key_node.tag == "tag:yaml.org,2002:merge":  # `<<: *anchor`, not a key
                     continue
@@ -59,7 +67,7 @@ class _Loader(getattr(yaml, "CSafeLoader", yaml.SafeLoader)):
                 first[key] = key_node.start_mark.line + 1
         return super().construct_mapping(node, deep)
 
-    def construct_yaml_int(self, node):
+    def construct_yaml_int(self, node: yaml.ScalarNode) -> int:
         _check_digits(node.value)
         return super().construct_yaml_int(node)
 
@@ -94,7 +102,7 @@ def _check_yaml_events(text: str) -> None:
     produces a token at a time, whatever the nesting), before anything is built."""
     open_sizes: list[int] = [0]  # expanded values inside each open collection
     anchors: list[str | None] = []
-    sizes: dict[str, int] = {}  # an anchor's expanded value count
+    sizes: dict[str | None, int] = {}  # an anchor's expanded value count
     for event in yaml.parse(text, Loader=_Loader):
         if isinstance(event, yaml.CollectionStartEvent):
             if len(anchors) >= MAX_DEPTH:
@@ -118,8 +126,9 @@ def _check_yaml_events(text: str) -> None:
             raise _too_large(f"more than {MAX_NODES:,} values once its aliases are expanded")
 
 
-def parse_yaml(text: str):
-    """Plain data from YAML text, within the bounds of this module."""
+def parse_yaml(text: str) -> Any:
+    """Plain data from YAML text, within the bounds of this module: any of what the safe
+    loader builds (mappings, lists, strings, numbers, booleans, null, dates)."""
     try:
         _check_yaml_events(text)
         return yaml.load(text, Loader=_Loader)
@@ -132,7 +141,7 @@ def parse_yaml(text: str):
         raise
 
 
-def parse_json(text: str):
+def parse_json(text: str) -> Any:
     """Plain data from JSON text, within the bounds of this module."""
     # Every value but the first follows a ',' or ':' or opens a container: counting them
     # bounds the values before any is built (text in strings can only overcount).
@@ -153,9 +162,9 @@ def parse_json(text: str):
     return data
 
 
-def _unique_pairs(pairs: list) -> dict:
+def _unique_pairs(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
     """``json.loads`` hook: the same refusal of a repeated key for JSON."""
-    out = {}
+    out: dict[str, Any] = {}
     for key, value in pairs:
         if key in out:
             raise ScenarioError(f"malformed JSON: duplicate key '{key}'", code="duplicate_key")

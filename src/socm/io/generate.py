@@ -18,8 +18,10 @@ from numbers import Integral, Real
 
 import numpy as np
 
+from ..core._arrays import F64, Bools
 from ..core.errors import InputError
 from ..core.scenario import Scenario
+from ..core.som import RandomState
 from .mrta import MRTAInstance
 
 __all__ = ["generate_instance", "generate_matrices", "generate_scenario",
@@ -28,24 +30,24 @@ __all__ = ["generate_instance", "generate_matrices", "generate_scenario",
 _GROUPS = ("sensor", "actuator", "descriptor")
 
 
-def _check_size(name: str, value, low: int = 1) -> None:
+def _check_size(name: str, value: int, low: int = 1) -> None:
     if not isinstance(value, Integral) or isinstance(value, bool) or value < low:
         raise InputError(f"{name} must be an integer >= {low}, got {value!r}")
 
 
-def _check_share(name: str, value) -> None:
+def _check_share(name: str, value: float) -> None:
     # `not 0 <= value <= 1` also rejects nan.
     if not isinstance(value, Real) or isinstance(value, bool) or not 0 <= value <= 1:
         raise InputError(f"{name} must be a number in [0, 1], got {value!r}")
 
 
-def _at_least_one(M: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+def _at_least_one(M: Bools, rng: np.random.Generator) -> Bools:
     empty = np.flatnonzero(~M.any(axis=1))
     M[empty, rng.integers(0, M.shape[1], size=len(empty))] = True
     return M
 
 
-def _weights(M: np.ndarray, rng: np.random.Generator, weighted: bool) -> np.ndarray:
+def _weights(M: Bools, rng: np.random.Generator, weighted: bool) -> F64:
     if not weighted:
         return M.astype(np.float64)
     # k / 100 is the float nearest to the two-decimal number, as a file would hold it.
@@ -53,7 +55,7 @@ def _weights(M: np.ndarray, rng: np.random.Generator, weighted: bool) -> np.ndar
 
 
 def random_requirements(n: int, features: int, density: float = 0.3,
-                        weighted: bool = False, seed=None) -> np.ndarray:
+                        weighted: bool = False, seed: RandomState = None) -> F64:
     """``n`` random requirement rows (n x features), each with at least one feature."""
     _check_size("n", n, 0)
     _check_size("features", features)
@@ -63,8 +65,8 @@ def random_requirements(n: int, features: int, density: float = 0.3,
 
 
 def generate_matrices(tasks: int, features: int, robots: int, density: float = 0.3,
-                      overlap: float = 0.3, weighted: bool = False, seed=0
-                      ) -> tuple[np.ndarray, np.ndarray]:
+                      overlap: float = 0.3, weighted: bool = False, seed: RandomState = 0
+                      ) -> tuple[F64, F64]:
     """Requirement (tasks x features) and capability (robots x features) weights."""
     for name, value in (("tasks", tasks), ("features", features), ("robots", robots)):
         _check_size(name, value)
@@ -83,7 +85,7 @@ def generate_matrices(tasks: int, features: int, robots: int, density: float = 0
     return R, C
 
 
-def _entries(names: list[str], row: np.ndarray, weighted: bool):
+def _entries(names: list[str], row: F64, weighted: bool) -> dict[str, float] | list[str]:
     nz = np.flatnonzero(row)
     if weighted:
         return {names[j]: float(row[j]) for j in nz}
@@ -91,7 +93,7 @@ def _entries(names: list[str], row: np.ndarray, weighted: bool):
 
 
 def generate_scenario(tasks: int, features: int, robots: int, density: float = 0.3,
-                      overlap: float = 0.3, weighted: bool = False, seed=0,
+                      overlap: float = 0.3, weighted: bool = False, seed: int | None = 0,
                       name: str | None = None) -> Scenario:
     """A valid random scenario; the same arguments give the same scenario.
 

@@ -17,11 +17,15 @@ import json
 import warnings
 import zipfile
 import zlib
+from collections.abc import Mapping
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from ..core import _io_hooks
+from ..core._io_hooks import Persistent
 from ..core.ensemble import Ensemble
 from ..core.errors import InputError, ModelFileError
 from ..core.model import SOCM
@@ -32,7 +36,7 @@ __all__ = ["FORMATS", "MAX_MODEL_BYTES", "VERSION", "load_model", "read_model_by
            "save_model"]
 
 #: Format name -> the class that writes and reads it.
-FORMATS = {cls.file_format: cls for cls in (SOCM, Ensemble)}
+FORMATS: dict[str, type[SOCM] | type[Ensemble]] = {cls.file_format: cls for cls in (SOCM, Ensemble)}
 VERSION = 1
 _ZIP_MAGIC = b"PK\x03\x04"
 _MEMBERS = ("format", "version", "weights", "qe_history", "params", "scenario")
@@ -42,14 +46,16 @@ _EXTRA = {"socm-ensemble": ("seeds", "samples")}
 MAX_MODEL_BYTES = 2 * 1024**3
 
 
-def save_model(model, path: str | Path) -> None:
+def save_model(model: Persistent, path: str | Path) -> None:
     """Write a fitted :class:`~socm.SOCM` or :class:`~socm.Ensemble`; same model, same
     bytes."""
     model._check_fitted()
     if model.random_state is not None and not isinstance(model.random_state, int):
         raise InputError("only models seeded with an integer (or None) can be saved",
                          code="invalid_input")
-    arrays = {"format": np.array(model.file_format), "version": np.array(VERSION)}
+    # (Any: given a typed dict, mypy matches **arrays against savez's allow_pickle flag too)
+    arrays: dict[str, Any] = {"format": np.array(model.file_format),
+                              "version": np.array(VERSION)}
     for name, array in model.to_arrays().items():
         # np.save writes an array that is Fortran- but not C-ordered (a 1 x N lattice
         # seen through the training layout) in Fortran order: other bytes. C order it.
@@ -59,7 +65,7 @@ def save_model(model, path: str | Path) -> None:
         np.savez_compressed(fh, **arrays)
 
 
-def _read_members(source: Path | io.BytesIO, label: str) -> dict[str, np.ndarray]:
+def _read_members(source: Path | io.BytesIO, label: str) -> dict[str, NDArray[Any]]:
     try:
         if isinstance(source, Path):
             with open(source, "rb") as fh:
@@ -121,7 +127,7 @@ def _check_header(path: str, archive: zipfile.ZipFile, member: str) -> None:
                                  f"claims shape {shape}, which is not what it holds)")
 
 
-def load_model(path: str | Path, kind: type | None = None):
+def load_model(path: str | Path, kind: type[Persistent] | None = None) -> SOCM | Ensemble:
     """Read a :class:`~socm.SOCM` or an :class:`~socm.Ensemble` written by
     :func:`save_model`, whichever the file holds (``kind``: refuse any other);
     a wrong file is one clear error, every field checked."""
@@ -129,13 +135,15 @@ def load_model(path: str | Path, kind: type | None = None):
     return _load(_read_members(path, str(path)), str(path), kind)
 
 
-def read_model_bytes(data: bytes, label: str = "the model", kind: type | None = None):
+def read_model_bytes(data: bytes, label: str = "the model",
+                     kind: type[Persistent] | None = None) -> SOCM | Ensemble:
     """:func:`load_model` for a model file's bytes (an upload, a database row);
     errors name ``label``."""
     return _load(_read_members(io.BytesIO(data), label), label, kind)
 
 
-def _load(m: dict, path: str, kind: type | None):
+def _load(m: Mapping[str, NDArray[Any]], path: str, kind: type[Persistent] | None
+          ) -> SOCM | Ensemble:
     version = m["version"]
     if version.shape != () or not np.issubdtype(version.dtype, np.integer):
         raise ModelFileError(f"{path}: damaged socm model file (version {version!r} is not "

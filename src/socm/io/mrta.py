@@ -24,8 +24,10 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from ..core.errors import InputError, ScenarioError, describe_value
 from ..core.names import clean_name
@@ -60,14 +62,14 @@ class MRTAInstance:
 
     @property
     def n_tasks(self) -> int:
-        return self.R.shape[0] - 2
+        return int(self.R.shape[0]) - 2
 
     @property
     def n_robots(self) -> int:
-        return self.Q.shape[0]
+        return int(self.Q.shape[0])
 
     @classmethod
-    def from_dict(cls, data) -> MRTAInstance:
+    def from_dict(cls, data: object) -> MRTAInstance:
         """Validate ``data`` (the parsed file) into an instance."""
         if not isinstance(data, dict):
             raise ScenarioError(f"an instance is a mapping of {', '.join(_KEYS[:6])}, got "
@@ -132,9 +134,9 @@ class MRTAInstance:
                    _names(data.get("robots"), "robots", "robot", robots),
                    _names(data.get("skills"), "skills", "skill", skills))
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         """The instance in the file format (with its names)."""
-        def plain(a: np.ndarray):  # whole numbers as integers (all are below 2**53)
+        def plain(a: NDArray[Any]) -> Any:  # whole numbers as integers (all are below 2**53)
             return a.astype(int).tolist() if a.dtype == bool or np.all(a == np.round(a)) \
                 else a.tolist()
         return {"Q": plain(self.Q), "R": plain(self.R), "T_e": plain(self.T_e),
@@ -193,8 +195,8 @@ def write_instance(instance: MRTAInstance, path: str | Path) -> None:
                              encoding="utf-8")
 
 
-def _matrix(value, key: str, *, dims: int = 2, binary: bool = False,
-            signed: bool = False) -> np.ndarray:
+def _matrix(value: Any, key: str, *, dims: int = 2, binary: bool = False,
+            signed: bool = False) -> NDArray[Any]:
     """A rectangular array of finite numbers (0/1 with ``binary``; >= 0 unless
     ``signed``); never booleans, never strings."""
     rows = value if dims == 2 else [value]
@@ -227,13 +229,13 @@ def _matrix(value, key: str, *, dims: int = 2, binary: bool = False,
     return array.astype(bool) if binary else array
 
 
-def _precedence(value, n_tasks: int) -> tuple[tuple[int, int], ...]:
+def _precedence(value: Any, n_tasks: int) -> tuple[tuple[int, int], ...]:
     if value is None:
         return ()
     if not isinstance(value, list):
         raise ScenarioError("null or a list of [before, after] task pairs",
                             ("precedence_constraints",), code="wrong_type")
-    pairs = []
+    pairs: list[tuple[int, int]] = []
     for i, pair in enumerate(value):
         ok = (isinstance(pair, list) and len(pair) == 2
               and all(isinstance(t, int) and not isinstance(t, bool) for t in pair))
@@ -250,7 +252,7 @@ def _precedence(value, n_tasks: int) -> tuple[tuple[int, int], ...]:
 
 def _acyclic(pairs: list[tuple[int, int]], n_tasks: int) -> None:
     """Kahn's algorithm: a cycle of precedence can never be scheduled."""
-    after = {t: [] for t in range(1, n_tasks + 1)}
+    after: dict[int, list[int]] = {t: [] for t in range(1, n_tasks + 1)}
     waiting = dict.fromkeys(after, 0)
     for a, b in set(pairs):
         after[a].append(b)
@@ -270,7 +272,7 @@ def _acyclic(pairs: list[tuple[int, int]], n_tasks: int) -> None:
                             ("precedence_constraints",), code="invalid_input")
 
 
-def _names(value, key: str, stem: str, count: int) -> tuple[str, ...]:
+def _names(value: Any, key: str, stem: str, count: int) -> tuple[str, ...]:
     if value is None:
         return tuple(f"{stem}_{i}" for i in range(count))
     if not isinstance(value, list) or len(value) != count:

@@ -7,8 +7,10 @@ import shutil
 import signal
 import tempfile
 import threading
+from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
+from types import FrameType
 
 from ..core.errors import OutputError
 
@@ -32,7 +34,7 @@ def check_output_path(path: str | Path) -> Path:
 
 
 @contextmanager
-def _signals_held():
+def _signals_held() -> Iterator[None]:
     """SIGINT and SIGTERM wait until the block is done (then they are raised again): for
     a step a signal must not cut in two, such as making a temporary file and arming
     its removal, or moving the files of an output.
@@ -46,7 +48,7 @@ def _signals_held():
         return
     noted: list[int] = []
 
-    def note(signum, frame) -> None:
+    def note(signum: int, frame: FrameType | None) -> None:
         noted.append(signum)
 
     previous = {s: signal.signal(s, note) for s in (signal.SIGINT, signal.SIGTERM)}
@@ -60,7 +62,7 @@ def _signals_held():
 
 
 @contextmanager
-def atomic_path(path: str | Path):
+def atomic_path(path: str | Path) -> Iterator[Path]:
     """Yield a temporary path beside ``path``; move it into place only on success.
 
     A failure (or a signal, at any point) leaves nothing behind: no partial output
@@ -113,7 +115,7 @@ def check_output_dir(out_dir: str | Path) -> Path:
 
 
 @contextmanager
-def staged_directory(out_dir: str | Path):
+def staged_directory(out_dir: str | Path) -> Iterator[Path]:
     """Yield an empty staging directory; on success move its files into ``out_dir``,
     all of them (a signal waits until they are moved) or, on a failure or a signal
     before, none."""

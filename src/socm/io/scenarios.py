@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ..core import _io_hooks
+from ..core import scenario as core_scenario
 from ..core.errors import InputError, ScenarioError
 from ..core.scenario import (
     Robot,
@@ -69,4 +69,4 @@ def load_fleet(path: str | Path, feature_names: list[str]) -> list[Robot]:
         raise exc.located(str(path)) from None
 
 
-_io_hooks.read_scenario = _read_scenario
+core_scenario.read_file = _read_scenario

@@ -60,7 +60,8 @@ def validate_tasks(data: Any, scenario: Scenario | str | Path,
             if q.kind not in ANSWERED_KINDS:
                 raise ScenarioError(f"{q.kind} items are not dispatched by this release",
                                     loc + (q.kind,), code="invalid_query")
-            if isinstance(item, str) and q.task_id not in ids:  # the item is the task id
+            if isinstance(item, str) and q.task_id is not None and q.task_id not in ids:
+                # (the item is the task id)
                 raise unknown("task", q.task_id, ids, loc)
             q.check(ids, names, loc)
         except InputError as exc:

@@ -19,9 +19,11 @@ import functools
 import numba
 import numpy as np
 
+from .._arrays import F64, I64, Bools
 from .._compiled_cache import cache_compiled_code
 
-#: numba's njit, caching compiled code where it can.
+#: numba's njit, caching compiled code where it can. (numba ships its types: a kernel
+#: keeps its annotated signature, which mypy checks at every call.)
 njit = functools.partial(numba.njit, cache=cache_compiled_code())
 
 #: Rows a parallel kernel hands each thread at a time.
@@ -29,7 +31,7 @@ _BLOCK = 1024
 
 
 @njit(nogil=True)
-def _argmin(d):
+def _argmin(d: F64) -> int:
     """Index of the smallest entry; ties go to the lowest index (eq. 3)."""
     best = 0
     for u in range(1, d.shape[0]):
@@ -46,7 +48,7 @@ def _argmin(d):
 
 
 @njit(nogil=True, inline="always")
-def _row(Q, indptr, indices, i):
+def _row(Q: F64, indptr: I64, indices: I64, i: int) -> tuple[I64, F64]:
     """Row ``i`` of the queries as (columns, values)."""
     if indptr.shape[0] == 0:
         return indices, Q[i]
@@ -54,8 +56,9 @@ def _row(Q, indptr, indices, i):
 
 
 @njit(nogil=True, inline="always")
-def _n_rows(Q, indptr):
-    return Q.shape[0] if indptr.shape[0] == 0 else indptr.shape[0] - 1
+def _n_rows(Q: F64, indptr: I64) -> int:
+    n: int = Q.shape[0] if indptr.shape[0] == 0 else indptr.shape[0] - 1
+    return n
 
 
 # -- ranking robots: keys compared in order, each deciding only where the ones before tie
@@ -64,13 +67,14 @@ N_KEYS = 5
 
 
 @njit(nogil=True)
-def _round(x, scale):
+def _round(x: float, scale: float) -> float:
     """``numpy.round(x, decimals)`` with ``scale = 10.0 ** decimals``: the same steps."""
-    return np.rint(x * scale) / scale
+    rounded: float = np.rint(x * scale) / scale
+    return rounded
 
 
 @njit(nogil=True)
-def _keep_best(key, alive):
+def _keep_best(key: F64, alive: Bools) -> int:
     """Keep the robots whose key is the smallest among those alive; how many remain."""
     best = np.inf
     for r in range(key.shape[0]):
@@ -84,7 +88,8 @@ def _keep_best(key, alive):
 
 
 @njit(nogil=True, inline="always")
-def _spare_key(S, i, rec, C, demand, weighted, r, scale):
+def _spare_key(S: F64, i: int, rec: F64, C: F64, demand: F64, weighted: bool, r: int,
+               scale: float) -> float:
     """Keys 2 and 3: robot ``r``'s capability beyond what is stated and recalled (all of
     a feature neither states nor recalls, what exceeds a stated need), each feature
     counted once (2) or at the tasks' demand for it (3)."""
@@ -108,7 +113,8 @@ def _spare_key(S, i, rec, C, demand, weighted, r, scale):
 # tuple of them: numba counts references to each array a tuple hands out, which
 # made a batch two to three times slower.)
 @njit(nogil=True, inline="always")
-def _last_keys(X, j, rec, C, demand, dist, b, scale, out, i, r):
+def _last_keys(X: F64, j: int, rec: F64, C: F64, demand: F64, dist: F64, b: int, scale: float,
+               out: F64, i: int, r: int) -> None:
     """Robot ``r``'s keys 2-4 into ``out[i, r, 2:]``."""
     out[i, r, 2] = _spare_key(X, j, rec, C, demand, False, r, scale)
     out[i, r, 3] = _spare_key(X, j, rec, C, demand, True, r, scale)
@@ -116,7 +122,8 @@ def _last_keys(X, j, rec, C, demand, dist, b, scale, out, i, r):
 
 
 @njit(nogil=True, inline="always")
-def _break_ties(X, j, rec, C, demand, dist, b, scale, key, alive):
+def _break_ties(X: F64, j: int, rec: F64, C: F64, demand: F64, dist: F64, b: int, scale: float,
+                key: F64, alive: Bools) -> None:
     """Narrow the robots keys 0 and 1 leave tied (``alive``) by keys 2-4, each key
     computed only for the robots the keys before it leave tied."""
     for r in range(key.shape[0]):
@@ -133,7 +140,7 @@ def _break_ties(X, j, rec, C, demand, dist, b, scale, key, alive):
 
 
 @njit(nogil=True, inline="always")
-def _first_alive(alive):
+def _first_alive(alive: Bools) -> int:
     """The lowest robot index still tied: full ties go to it (the first of ``lexsort``)."""
     for r in range(alive.shape[0]):
         if alive[r]:

@@ -10,11 +10,13 @@ import math
 
 import numpy as np
 
+from .._arrays import F64, I64
 from ._common import _row, njit
 
 
 @njit(nogil=True)
-def unit_sums(Q, indptr, indices, bmu, units, k0, k1):
+def unit_sums(Q: F64, indptr: I64, indices: I64, bmu: I64, units: int, k0: int, k1: int
+              ) -> F64:
     """Per-unit sum of the inputs mapped to it, dimensions ``k0..k1-1``, in input order."""
     sums = np.zeros((units, k1 - k0))
     n = bmu.shape[0]
@@ -29,7 +31,7 @@ def unit_sums(Q, indptr, indices, bmu, units, k0, k1):
 
 
 @njit(nogil=True)
-def mean_distance_to(Q, indptr, indices, WT, bmu):
+def mean_distance_to(Q: F64, indptr: I64, indices: I64, WT: F64, bmu: I64) -> float:
     """Mean of ``||x_i - w_bmu_i||`` (eq. 10 with the BMUs given), summed in order."""
     dim = WT.shape[0]
     total = 0.0
@@ -46,4 +48,5 @@ def mean_distance_to(Q, indptr, indices, WT, bmu):
             t = x - WT[k, b]
             s += t * t
         total += math.sqrt(s)
-    return total / bmu.shape[0]
+    mean: float = total / bmu.shape[0]
+    return mean

@@ -14,11 +14,13 @@ import math
 import numpy as np
 from numba import prange
 
+from .._arrays import F64, I64, Bools
 from ._common import _BLOCK, N_KEYS, _break_ties, _first_alive, _keep_best, _last_keys, _round, njit
 
 
 @njit(nogil=True, inline="always")
-def _cue_posterior(S, i, present, sizes, log_factorial, log_slip, p):
+def _cue_posterior(S: F64, i: int, present: Bools, sizes: I64, log_factorial: F64,
+                   log_slip: float, p: F64) -> int:
     """P(task | cue ``S[i]``) into ``p``: stating ``a`` of a task's requirements, leaving
     out ``b`` and adding ``m`` it lacks has likelihood ``a! b! / (a + b + 1)! slip^m``,
     times ``slip`` once more if ``b = 0`` (see ``socm.core.cue``); uniform prior.
@@ -50,7 +52,8 @@ def _cue_posterior(S, i, present, sizes, log_factorial, log_slip, p):
 
 
 @njit(nogil=True, parallel=True)
-def cue_posteriors(S, present, sizes, log_factorial, log_slip):
+def cue_posteriors(S: F64, present: Bools, sizes: I64, log_factorial: F64, log_slip: float
+                   ) -> F64:
     """:func:`_cue_posterior` for every cue: shape (cues, tasks)."""
     out = np.empty((S.shape[0], present.shape[0]))
     for i in prange(S.shape[0]):
@@ -59,7 +62,7 @@ def cue_posteriors(S, present, sizes, log_factorial, log_slip):
 
 
 @njit(nogil=True, inline="always")
-def _cue_score(p, table, r, scale):
+def _cue_score(p: F64, table: F64, r: int, scale: float) -> float:
     """``sum_t p[t] table[t, r]``, rounded: float noise is not a preference."""
     c = 0.0
     for t in range(p.shape[0]):
@@ -68,7 +71,7 @@ def _cue_score(p, table, r, scale):
 
 
 @njit(nogil=True, inline="always")
-def _cue_completion(S, i, p, R, floor, out):
+def _cue_completion(S: F64, i: int, p: F64, R: F64, floor: float, out: F64) -> None:
     """Cue ``i`` completed: its stated weights, elsewhere the expected requirement
     weight of the task meant where it reaches ``floor``."""
     for f in range(R.shape[1]):
@@ -82,8 +85,9 @@ def _cue_completion(S, i, p, R, floor, out):
 
 
 @njit(nogil=True)
-def cue_keys(S, present, sizes, log_factorial, log_slip, best, cover, R, task_bmus, dist, C,
-             demand, floor, decimals):
+def cue_keys(S: F64, present: Bools, sizes: I64, log_factorial: F64, log_slip: float,
+             best: F64, cover: F64, R: F64, task_bmus: I64, dist: F64, C: F64, demand: F64,
+             floor: float, decimals: int) -> tuple[F64, I64]:
     """Each cue's robot keys, shape (cues, robots, N_KEYS), smaller first, each deciding
     only where the ones before tie: minus the probability that the robot is one of
     the best-coverage robots of the task meant; minus its expected coverage of it;
@@ -109,8 +113,10 @@ def cue_keys(S, present, sizes, log_factorial, log_slip, best, cover, R, task_bm
 
 
 @njit(nogil=True)
-def _cue_top_rows(S, present, sizes, log_factorial, log_slip, best, cover, R, task_bmus,
-                  dist, C, demand, floor, scale, robot, bmu, start, stop):
+def _cue_top_rows(S: F64, present: Bools, sizes: I64, log_factorial: F64, log_slip: float,
+                  best: F64, cover: F64, R: F64, task_bmus: I64, dist: F64, C: F64,
+                  demand: F64, floor: float, scale: float, robot: I64, bmu: I64, start: int,
+                  stop: int) -> None:
     """Rows ``start..stop-1`` of :func:`cue_top`."""
     n_robots = C.shape[0]
     key = np.empty(n_robots)
@@ -135,8 +141,9 @@ def _cue_top_rows(S, present, sizes, log_factorial, log_slip, best, cover, R, ta
 
 
 @njit(nogil=True, parallel=True)
-def cue_top(S, present, sizes, log_factorial, log_slip, best, cover, R, task_bmus, dist, C,
-            demand, floor, decimals):
+def cue_top(S: F64, present: Bools, sizes: I64, log_factorial: F64, log_slip: float,
+            best: F64, cover: F64, R: F64, task_bmus: I64, dist: F64, C: F64, demand: F64,
+            floor: float, decimals: int) -> tuple[I64, I64]:
     """The first robot by :func:`cue_keys` for each cue, and its BMU, computing each key
     only for the robots still tied (full ties: the lowest robot index)."""
     n = S.shape[0]

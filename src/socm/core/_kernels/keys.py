@@ -15,12 +15,18 @@ from __future__ import annotations
 import numpy as np
 from numba import prange
 
+from .._arrays import F64, I64
 from ._common import _BLOCK, N_KEYS, _break_ties, _first_alive, _keep_best, _last_keys, _round, njit
+
+#: What a requirement list is compared with to find the learned task it is
+#: (:func:`_source`): :func:`row_table`'s four parts, the tasks' BMUs and the recall
+#: table's row of zeros.
+Learned = tuple[F64, F64, F64, I64, I64, int]
 
 
 # -- a learned task, stated as a list ----------------------------------------------------
 @njit(nogil=True, inline="always")
-def _fingerprint(S, i, weights):
+def _fingerprint(S: F64, i: int, weights: F64) -> float:
     """``sum_f S[i, f] weights[f]``, in feature order: the same bits for a row whatever
     else is in its batch."""
     total = 0.0
@@ -30,7 +36,7 @@ def _fingerprint(S, i, weights):
 
 
 @njit(nogil=True)
-def row_table(R, weights):
+def row_table(R: F64, weights: F64) -> tuple[F64, F64, F64, I64]:
     """What :func:`_same_row` searches: ``(R, weights, sorted fingerprints, their rows)``."""
     prints = np.empty(R.shape[0])
     for t in range(R.shape[0]):
@@ -40,13 +46,13 @@ def row_table(R, weights):
 
 
 @njit(nogil=True, inline="always")
-def _same_row(S, i, R, weights, ordered, order):
+def _same_row(S: F64, i: int, R: F64, weights: F64, ordered: F64, order: I64) -> int:
     """The first row of ``R`` equal to ``S[i]``, or -1, from :func:`row_table`'s parts;
     rows are compared only where their fingerprints agree (a binary search)."""
     p = _fingerprint(S, i, weights)
     k = np.searchsorted(ordered, p)
     while k < ordered.shape[0] and ordered[k] == p:
-        t = order[k]
+        t: int = order[k]
         same = True
         for f in range(S.shape[1]):
             if S[i, f] != R[t, f]:
@@ -59,7 +65,7 @@ def _same_row(S, i, R, weights, ordered, order):
 
 
 @njit(nogil=True, parallel=True)
-def same_rows(S, R, weights, ordered, order):
+def same_rows(S: F64, R: F64, weights: F64, ordered: F64, order: I64) -> I64:
     """:func:`_same_row` for every row of ``S``."""
     out = np.empty(S.shape[0], dtype=np.int64)
     for i in prange(S.shape[0]):
@@ -69,7 +75,7 @@ def same_rows(S, R, weights, ordered, order):
 
 # -- the keys ------------------------------------------------------------------------------
 @njit(nogil=True, inline="always")
-def _recalled(S, i, recall, a, threshold, rec):
+def _recalled(S: F64, i: int, recall: F64, a: int, threshold: float, rec: F64) -> float:
     """Fill ``rec`` with query ``i``'s recalled requirements: the features ``S[i]``
     leaves out, weighted by their share ``recall[a]`` where it reaches
     ``threshold``. Returns their total."""
@@ -82,7 +88,7 @@ def _recalled(S, i, recall, a, threshold, rec):
 
 
 @njit(nogil=True, inline="always")
-def _stated_key(S, i, s_total, C, r, scale):
+def _stated_key(S: F64, i: int, s_total: float, C: F64, r: int, scale: float) -> float:
     """Key 0: minus robot ``r``'s weighted coverage of query ``i``'s stated requirements:
     of each need it provides ``min(need, capability)`` (``allocation.coverage``)."""
     c = 0.0
@@ -92,7 +98,7 @@ def _stated_key(S, i, s_total, C, r, scale):
 
 
 @njit(nogil=True, inline="always")
-def _recalled_key(rec, r_total, C, r, scale):
+def _recalled_key(rec: F64, r_total: float, C: F64, r: int, scale: float) -> float:
     """Key 1: minus robot ``r``'s weighted coverage of the recalled requirements."""
     c = 0.0
     for f in range(C.shape[1]):
@@ -101,7 +107,7 @@ def _recalled_key(rec, r_total, C, r, scale):
 
 
 @njit(nogil=True, inline="always")
-def _row_total(S, i):
+def _row_total(S: F64, i: int) -> float:
     total = 0.0
     for f in range(S.shape[1]):
         total += S[i, f]
@@ -109,7 +115,7 @@ def _row_total(S, i):
 
 
 @njit(nogil=True, inline="always")
-def _source(S, i, at, bmu, learned):
+def _source(S: F64, i: int, at: I64, bmu: I64, learned: Learned) -> tuple[int, int]:
     """Query ``i``'s recall row and the unit of its robot distances. A requirement list
     that is exactly a learned task's is that task: it recalls nothing and ranks
     from the task's BMU. ``learned``: the tasks' :func:`row_table` parts, their
@@ -124,7 +130,8 @@ def _source(S, i, at, bmu, learned):
 
 
 @njit(nogil=True)
-def associative_keys(S, at, recall, bmu, dist, C, demand, threshold, decimals, learned):
+def associative_keys(S: F64, at: I64, recall: F64, bmu: I64, dist: F64, C: F64, demand: F64,
+                     threshold: float, decimals: int, learned: Learned) -> F64:
     """The associative method's keys, shape (queries, robots, N_KEYS); smaller is
     better, each deciding only where the ones before tie.
 
@@ -152,8 +159,9 @@ def associative_keys(S, at, recall, bmu, dist, C, demand, threshold, decimals, l
 
 
 @njit(nogil=True)
-def _top_rows(S, at, recall, bmu, dist, C, demand, threshold, scale, learned, out, start,
-              stop):
+def _top_rows(S: F64, at: I64, recall: F64, bmu: I64, dist: F64, C: F64, demand: F64,
+              threshold: float, scale: float, learned: Learned, out: I64, start: int,
+              stop: int) -> None:
     """Rows ``start..stop-1`` of :func:`associative_top`: each key only for the
     robots the keys before it leave tied."""
     n_robots, n_features = C.shape
@@ -177,8 +185,9 @@ def _top_rows(S, at, recall, bmu, dist, C, demand, threshold, scale, learned, ou
 
 
 @njit(nogil=True, parallel=True)
-def _associative_top(S, at, recall, bmu, dist, C, demand, threshold, decimals, R, weights,
-                     ordered, order, task_bmus, zero_row):
+def _associative_top(S: F64, at: I64, recall: F64, bmu: I64, dist: F64, C: F64, demand: F64,
+                     threshold: float, decimals: int, R: F64, weights: F64, ordered: F64,
+                     order: I64, task_bmus: I64, zero_row: int) -> I64:
     n = S.shape[0]
     out = np.empty(n, dtype=np.int64)
     learned = (R, weights, ordered, order, task_bmus, zero_row)
@@ -188,7 +197,8 @@ def _associative_top(S, at, recall, bmu, dist, C, demand, threshold, decimals, R
     return out
 
 
-def associative_top(S, at, recall, bmu, dist, C, demand, threshold, decimals, learned):
+def associative_top(S: F64, at: I64, recall: F64, bmu: I64, dist: F64, C: F64, demand: F64,
+                    threshold: float, decimals: int, learned: Learned) -> I64:
     """The first robot by :func:`associative_keys` for each query, computing each key
     only for the robots still tied; full ties go to the lowest robot index. The
     keys are computed by the same code, so the answer is always the first of

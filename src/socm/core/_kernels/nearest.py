@@ -15,12 +15,13 @@ import math
 import numpy as np
 from numba import prange
 
+from .._arrays import F64, I64
 from ._common import _BLOCK, _argmin, _n_rows, _row, njit
 
 
 # -- each row's nearest units (eq. 3) --------------------------------------------------
 @njit(nogil=True, inline="always")
-def _row_scale(vals, normalize):
+def _row_scale(vals: F64, normalize: bool) -> float:
     """1 / ||row|| with ``normalize`` (0 for a zero row; under- and overflow are scaled
     by the row's peak first), else 1."""
     if not normalize:
@@ -43,7 +44,7 @@ def _row_scale(vals, normalize):
 
 
 @njit(nogil=True, inline="always")
-def _add_scores(cols, vals, scale, WT, acc):
+def _add_scores(cols: I64, vals: F64, scale: float, WT: F64, acc: F64) -> None:
     """``acc[u] += -2 scale q.w_u`` over the row's nonzero entries, in column order."""
     for p in range(cols.shape[0]):
         q = -2.0 * scale * vals[p]
@@ -54,7 +55,7 @@ def _add_scores(cols, vals, scale, WT, acc):
 
 
 @njit(nogil=True, inline="always")
-def _best_two(acc, out, i):
+def _best_two(acc: F64, out: I64, i: int) -> None:
     """The two lowest entries of ``acc`` (ties to the lower index) into ``out[i]``, a row
     of two."""
     first, second = 0, -1
@@ -68,7 +69,8 @@ def _best_two(acc, out, i):
 
 
 @njit(nogil=True)
-def _nearest_block(Q, indptr, indices, WT, base, normalize, out, start, stop):
+def _nearest_block(Q: F64, indptr: I64, indices: I64, WT: F64, base: F64, normalize: bool,
+                   out: I64, start: int, stop: int) -> None:
     acc = np.empty(WT.shape[1])
     for i in range(start, stop):
         cols, vals = _row(Q, indptr, indices, i)
@@ -85,14 +87,16 @@ def _nearest_block(Q, indptr, indices, WT, base, normalize, out, start, stop):
 
 
 @njit(nogil=True, parallel=True)
-def _nearest_parallel(Q, indptr, indices, WT, base, normalize, out):
+def _nearest_parallel(Q: F64, indptr: I64, indices: I64, WT: F64, base: F64, normalize: bool,
+                      out: I64) -> None:
     n = out.shape[0]
     for b in prange((n + _BLOCK - 1) // _BLOCK):
         _nearest_block(Q, indptr, indices, WT, base, normalize, out, b * _BLOCK,
                        min(n, (b + 1) * _BLOCK))
 
 
-def nearest_units(Q, indptr, indices, WT, wsq, normalize=False, k=1):
+def nearest_units(Q: F64, indptr: I64, indices: I64, WT: F64, wsq: F64, normalize: bool = False,
+                  k: int = 1) -> I64:
     """Flat index of the nearest unit (``k=2``: the two nearest) of every query row.
 
     Shape (n, k); ties go to the lowest index; with ``normalize`` each row is
@@ -112,7 +116,8 @@ def nearest_units(Q, indptr, indices, WT, wsq, normalize=False, k=1):
 
 # -- scores and distances of every row to every unit (``transform``) -------------------
 @njit(nogil=True)
-def row_scores(Q, indptr, indices, WT, base, start, stop, out):
+def row_scores(Q: F64, indptr: I64, indices: I64, WT: F64, base: F64, start: int, stop: int,
+               out: F64) -> None:
     """``out[i - start, u] = base[u] - 2 q_i.w_u`` for rows ``start..stop-1``."""
     for i in range(start, stop):
         cols, vals = _row(Q, indptr, indices, i)
@@ -122,7 +127,8 @@ def row_scores(Q, indptr, indices, WT, base, start, stop, out):
 
 
 @njit(nogil=True)
-def row_sq_distances(Q, indptr, indices, WT, start, stop, out):
+def row_sq_distances(Q: F64, indptr: I64, indices: I64, WT: F64, start: int, stop: int,
+                     out: F64) -> None:
     """``out[i - start, u] = ||q_i - w_u||^2`` from exact differences, every dimension
     in order, for rows ``start..stop-1`` (no cancellation near zero distance)."""
     x = np.empty(WT.shape[0])
@@ -142,7 +148,8 @@ def row_sq_distances(Q, indptr, indices, WT, start, stop, out):
 
 # -- each unit's nearest row (section II.D) --------------------------------------------
 @njit(nogil=True)
-def _nearest_rows_block(Q, indptr, indices, WT, qsq, start, stop, best, score):
+def _nearest_rows_block(Q: F64, indptr: I64, indices: I64, WT: F64, qsq: F64, start: int,
+                        stop: int, best: I64, score: F64) -> None:
     acc = np.empty(WT.shape[1])
     for i in range(start, stop):
         cols, vals = _row(Q, indptr, indices, i)
@@ -155,7 +162,7 @@ def _nearest_rows_block(Q, indptr, indices, WT, qsq, start, stop, best, score):
 
 
 @njit(nogil=True, parallel=True)
-def _nearest_rows_parallel(Q, indptr, indices, WT, qsq):
+def _nearest_rows_parallel(Q: F64, indptr: I64, indices: I64, WT: F64, qsq: F64) -> I64:
     n = _n_rows(Q, indptr)
     units = WT.shape[1]
     parts = max(1, min(n // _BLOCK, 16))
@@ -164,7 +171,7 @@ def _nearest_rows_parallel(Q, indptr, indices, WT, qsq):
     for p in prange(parts):
         _nearest_rows_block(Q, indptr, indices, WT, qsq, p * n // parts, (p + 1) * n // parts,
                             best[p], score[p])
-    out = best[0].copy()
+    out: I64 = best[0].copy()
     top = score[0].copy()
     for p in range(1, parts):  # later parts hold higher indices: they win only if lower
         for u in range(units):
@@ -174,7 +181,7 @@ def _nearest_rows_parallel(Q, indptr, indices, WT, qsq):
     return out
 
 
-def nearest_rows(Q, indptr, indices, WT, qsq):
+def nearest_rows(Q: F64, indptr: I64, indices: I64, WT: F64, qsq: F64) -> I64:
     """For every unit, the index of the nearest query row (ties to the lowest index):
     ``argmin_i ||q_i||^2 - 2 q_i.w_u``, the roles of eq. 3 swapped (section II.D).
     Many rows run on all cores, in parts merged in order."""
@@ -190,7 +197,7 @@ def nearest_rows(Q, indptr, indices, WT, qsq):
 _ROWS = 1024  # rows per BLAS block of scores: measured fastest of 64..2048 at 400-2500 units
 
 
-def blas_nearest_units(X, WT, wsq):
+def blas_nearest_units(X: F64, WT: F64, wsq: F64) -> I64:
     """:func:`nearest_units` for a dense ``X`` by blocked BLAS products, for the batch
     map on dense data: ``[x, 1] @ [-2 WT; ||w||^2]``, norms added inside the
     product; ``argmin`` per block gives ties to the lowest index."""

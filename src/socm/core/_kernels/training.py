@@ -13,11 +13,12 @@ import math
 
 import numpy as np
 
+from .._arrays import F64, I64
 from ._common import _argmin, njit
 
 
 @njit(nogil=True)
-def _sq_distances(wT, x, out):
+def _sq_distances(wT: F64, x: F64, out: F64) -> None:
     """out[u] = ||x - w_u||^2, summed over dimensions in order, four per sweep."""
     dim, units = wT.shape
     out[:] = 0.0
@@ -37,18 +38,19 @@ def _sq_distances(wT, x, out):
 
 
 @njit(nogil=True)
-def mean_quantization_error(wT, X):
+def mean_quantization_error(wT: F64, X: F64) -> float:
     """Mean distance of the inputs to their BMU weights (eq. 10)."""
     d = np.empty(wT.shape[1])
     total = 0.0
     for i in range(X.shape[0]):
         _sq_distances(wT, X[i], d)
         total += math.sqrt(d[_argmin(d)])
-    return total / X.shape[0]
+    mean: float = total / X.shape[0]
+    return mean
 
 
 @njit(nogil=True)
-def _update_and_measure(wT, x, g, y, d):
+def _update_and_measure(wT: F64, x: F64, g: F64, y: F64, d: F64) -> None:
     """Eq. 8 towards ``x`` and, in the same pass, ``d[u] = ||y - w_u||^2`` (eq. 3).
 
     Four dimensions per sweep over the units, so ``d[u]`` is loaded and stored
@@ -83,8 +85,9 @@ def _update_and_measure(wT, x, g, y, d):
 
 
 @njit(nogil=True)
-def train_online(wT, rows, cols, X, order, start, stop, n_total, sigma0, eta0, tau1,
-                 qe_interval, qe_out):
+def train_online(wT: F64, rows: int, cols: int, X: F64, order: I64, start: int, stop: int,
+                 n_total: int, sigma0: float, eta0: float, tau1: float, qe_interval: int,
+                 qe_out: F64) -> None:
     """Iterations ``start..stop-1`` of the online rule (eqs. 3-9), in place on ``wT``.
 
     The schedules use the global iteration ``n`` and ``n_total``, so training in
