@@ -105,22 +105,13 @@ def _spare_key(S: F64, i: int, rec: F64, C: F64, demand: F64, weighted: bool, r:
     return _round(c, scale)
 
 
-# Keys 0 and 1 are each method's own coverage (``keys``, ``cues``); keys 2-4 and their
-# tie-breaks are the same for both, written here once: the capability a robot has
-# beyond the query ``X[j]`` and what it recalls (``rec``), plain and at the tasks'
-# demand, then the map distance from unit ``b``. The full keys and the first robot
-# use the same helpers, so they agree to the bit. (Arrays, not a callback over a
-# tuple of them: numba counts references to each array a tuple hands out, which
-# made a batch two to three times slower.)
-@njit(nogil=True, inline="always")
-def _last_keys(X: F64, j: int, rec: F64, C: F64, demand: F64, dist: F64, b: int, scale: float,
-               out: F64, i: int, r: int) -> None:
-    """Robot ``r``'s keys 2-4 into ``out[i, r, 2:]``."""
-    out[i, r, 2] = _spare_key(X, j, rec, C, demand, False, r, scale)
-    out[i, r, 3] = _spare_key(X, j, rec, C, demand, True, r, scale)
-    out[i, r, 4] = dist[b, r]
-
-
+# Keys 0 and 1 are each method's own coverage (``keys``, ``cues``); keys 2-4 are the
+# same for both: the capability a robot has beyond the query ``X[j]`` and what it
+# recalls (``rec``), plain and at the tasks' demand (:func:`_spare_key`), then the map
+# distance from unit ``b``. Their tie-breaks are written here once. (Arrays, not a
+# callback over a tuple of them: numba counts references to each array a tuple
+# hands out, which made a batch two to three times slower; and the full keys write
+# keys 2-4 in place, which a helper writing them made 5-7% slower.)
 @njit(nogil=True, inline="always")
 def _break_ties(X: F64, j: int, rec: F64, C: F64, demand: F64, dist: F64, b: int, scale: float,
                 key: F64, alive: Bools) -> None:

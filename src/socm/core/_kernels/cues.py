@@ -15,7 +15,16 @@ import numpy as np
 from numba import prange
 
 from .._arrays import F64, I64, Bools
-from ._common import _BLOCK, N_KEYS, _break_ties, _first_alive, _keep_best, _last_keys, _round, njit
+from ._common import (
+    _BLOCK,
+    N_KEYS,
+    _break_ties,
+    _first_alive,
+    _keep_best,
+    _round,
+    _spare_key,
+    njit,
+)
 
 
 @njit(nogil=True, inline="always")
@@ -92,7 +101,7 @@ def cue_keys(S: F64, present: Bools, sizes: I64, log_factorial: F64, log_slip: f
     only where the ones before tie: minus the probability that the robot is one of
     the best-coverage robots of the task meant; minus its expected coverage of it;
     its spare capability beyond the completed cue, plain and at the tasks' demand
-    (``_common._last_keys``, as the associative keys); the map distance at the most
+    (``_common._spare_key``, as the associative keys); the map distance at the most
     probable task's BMU. Also the BMU of each cue (that task's)."""
     n, n_robots = S.shape[0], C.shape[0]
     scale = 10.0 ** decimals
@@ -108,7 +117,9 @@ def cue_keys(S: F64, present: Bools, sizes: I64, log_factorial: F64, log_slip: f
         for r in range(n_robots):
             out[i, r, 0] = -_cue_score(p, best, r, scale)
             out[i, r, 1] = -_cue_score(p, cover, r, scale)
-            _last_keys(comp, 0, none, C, demand, dist, b, scale, out, i, r)
+            out[i, r, 2] = _spare_key(comp, 0, none, C, demand, False, r, scale)
+            out[i, r, 3] = _spare_key(comp, 0, none, C, demand, True, r, scale)
+            out[i, r, 4] = dist[b, r]
     return out, bmu
 
 

@@ -16,7 +16,16 @@ import numpy as np
 from numba import prange
 
 from .._arrays import F64, I64
-from ._common import _BLOCK, N_KEYS, _break_ties, _first_alive, _keep_best, _last_keys, _round, njit
+from ._common import (
+    _BLOCK,
+    N_KEYS,
+    _break_ties,
+    _first_alive,
+    _keep_best,
+    _round,
+    _spare_key,
+    njit,
+)
 
 #: What a requirement list is compared with to find the learned task it is
 #: (:func:`_source`): :func:`row_table`'s four parts, the tasks' BMUs and the recall
@@ -154,7 +163,9 @@ def associative_keys(S: F64, at: I64, recall: F64, bmu: I64, dist: F64, C: F64, 
         for r in range(n_robots):
             out[i, r, 0] = _stated_key(S, i, s_total, C, r, scale)
             out[i, r, 1] = _recalled_key(rec, r_total, C, r, scale)
-            _last_keys(S, i, rec, C, demand, dist, b, scale, out, i, r)
+            out[i, r, 2] = _spare_key(S, i, rec, C, demand, False, r, scale)
+            out[i, r, 3] = _spare_key(S, i, rec, C, demand, True, r, scale)
+            out[i, r, 4] = dist[b, r]
     return out
 
 
