@@ -16,13 +16,13 @@ from typing import Annotated
 import typer
 from rich.table import Table
 
-from ..core.allocation import POLICIES
 from ..core.errors import InputError
 from ..fleet import ROBOT_STATUSES
 from ..planners import DEFAULT, live_planners, make_planner
 from ._common import (
     CueOpt,
     JsonOpt,
+    Policy,
     RequiresOpt,
     SymbolOpt,
     app,
@@ -53,14 +53,7 @@ class RobotStatus(StrEnum):
     offline = "offline"
 
 
-class FleetPolicy(StrEnum):
-    allocate = "allocate"
-    refuse = "refuse"
-    coalition = "coalition"
-
-
 same_choices(RobotStatus, ROBOT_STATUSES)
-same_choices(FleetPolicy, POLICIES)
 
 DbOpt = Annotated[str, typer.Option("--db", help="Database URL: sqlite:///PATH or "
                                                  "postgresql+psycopg://USER@HOST/DB.")]
@@ -145,8 +138,8 @@ def task_submit_cmd(
     symbol: SymbolOpt = None, requires: RequiresOpt = None, cue: CueOpt = None,
     priority: Annotated[int, typer.Option(min=-1_000_000, max=1_000_000,
                                           help="Higher goes first.")] = 0,
-    policy: Annotated[FleetPolicy, typer.Option(help="allocate, refuse or coalition.")
-                      ] = FleetPolicy.allocate,
+    policy: Annotated[Policy, typer.Option(help="allocate, refuse or coalition.")
+                      ] = Policy.allocate,
     label: Annotated[list[str] | None, typer.Option(help="A label (repeatable).")] = None,
     request_id: Annotated[str | None, typer.Option(help="Resubmitting the same id "
                                                         "returns the same task.")] = None,

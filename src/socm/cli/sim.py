@@ -170,10 +170,8 @@ def _write_run(mission, result, out_dir: Path) -> None:
     """gantt.png, routes.png (when places have coordinates) and run.json, all or none."""
     import json
 
-    from ..io import staged_directory
-    from ..plots import FIGURES, MissionRun, write_figures
+    from ..plots import FIGURES, MissionRun, write_report
 
-    with staged_directory(out_dir) as staging:
-        write_figures(FIGURES.simulate, MissionRun(mission, result), staging)
-        run = {**result.to_dict(), "schedule": result.schedule}
-        (staging / "run.json").write_text(json.dumps(run, indent=1, allow_nan=False) + "\n")
+    run = {**result.to_dict(), "schedule": result.schedule}
+    write_report({"run.json": json.dumps(run, indent=1, allow_nan=False) + "\n"},
+                 FIGURES.simulate, MissionRun(mission, result), out_dir)

@@ -105,6 +105,20 @@ def write_figures(writers: Sequence[FigureWriter[S]], source: S,
     return written
 
 
+def write_report(texts: Mapping[str, str], writers: Sequence[FigureWriter[S]], source: S,
+                 out_dir: str | Path) -> list[Path]:
+    """``texts`` (file name -> its text) and ``writers``' figures of ``source`` into
+    ``out_dir``, all or nothing (a failure leaves what was there); the files written,
+    in that order."""
+    from ..io.outputs import staged_directory
+
+    with staged_directory(out_dir) as staging:
+        for name, text in texts.items():
+            (staging / name).write_text(text, encoding="utf-8")
+        figures = write_figures(writers, source, staging)
+    return [Path(out_dir) / name for name in texts] + [Path(out_dir) / p.name for p in figures]
+
+
 def _query_figure(name: str, number: int) -> Callable[[PaperRun], Figure]:
     """Fig. ``number``: the domains with the BMU of the paper's test ``name``."""
 

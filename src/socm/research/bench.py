@@ -601,13 +601,8 @@ def write_bench(result: dict, out_dir) -> list[Path]:
     ``out_dir``; all or nothing. Returns the files written."""
     import json
 
-    from ..io.outputs import staged_directory
-    from ..plots import FIGURES, write_figures
+    from ..plots import FIGURES, write_report
 
-    names = ["bench.md", "bench.json"]
-    with staged_directory(out_dir) as staging:
-        (staging / names[0]).write_text(bench_markdown(result), encoding="utf-8")
-        (staging / names[1]).write_text(json.dumps(result, indent=2, allow_nan=False) + "\n",
-                                        encoding="utf-8")
-        names += [p.name for p in write_figures(FIGURES.bench, result, staging)]
-    return [Path(out_dir) / n for n in names]
+    return write_report({"bench.md": bench_markdown(result),
+                         "bench.json": json.dumps(result, indent=2, allow_nan=False) + "\n"},
+                        FIGURES.bench, result, out_dir)

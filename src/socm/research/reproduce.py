@@ -23,7 +23,6 @@ from ..core.contextual import DomainMode
 from ..core.encoding import task_inputs
 from ..core.model import SOCM
 from ..core.scenario import as_scenario
-from ..io.outputs import staged_directory
 from .timing import median_seconds
 
 __all__ = ["PAPER", "PAPER_TESTS", "Reproduction", "run_reproduction", "write_reproduction"]
@@ -267,12 +266,8 @@ def _nearest_by_input(model: SOCM) -> str:
 
 def write_reproduction(result: Reproduction, out_dir: str | Path) -> list[Path]:
     """Write the figures and reports into ``out_dir``; all or nothing."""
-    from ..plots import FIGURES, write_figures
+    from ..plots import FIGURES, write_report
 
-    with staged_directory(out_dir) as staging:
-        write_figures(FIGURES.reproduce, result, staging)
-        (staging / "report.md").write_text(report_markdown(result), encoding="utf-8")
-        report = json.dumps(result.to_json(), indent=2, allow_nan=False)
-        (staging / "report.json").write_text(report + "\n", encoding="utf-8")
-        names = sorted(f.name for f in staging.iterdir())
-    return [Path(out_dir) / n for n in names]
+    report = json.dumps(result.to_json(), indent=2, allow_nan=False) + "\n"
+    return sorted(write_report({"report.md": report_markdown(result), "report.json": report},
+                               FIGURES.reproduce, result, out_dir))

@@ -179,13 +179,8 @@ def write_simulate_bench(result: dict, out_dir) -> list[Path]:
     the files written."""
     import json
 
-    from ..io.outputs import staged_directory
-    from ..plots import FIGURES, write_figures
+    from ..plots import FIGURES, write_report
 
-    names = ["simulate.md", "simulate.json"]
-    with staged_directory(out_dir) as staging:
-        (staging / names[0]).write_text(simulate_markdown(result), encoding="utf-8")
-        (staging / names[1]).write_text(json.dumps(result, indent=1, allow_nan=False) + "\n",
-                                        encoding="utf-8")
-        names += [p.name for p in write_figures(FIGURES.simulate_bench, result, staging)]
-    return [Path(out_dir) / n for n in names]
+    return write_report({"simulate.md": simulate_markdown(result),
+                         "simulate.json": json.dumps(result, indent=1, allow_nan=False) + "\n"},
+                        FIGURES.simulate_bench, result, out_dir)
