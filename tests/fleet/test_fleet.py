@@ -7,6 +7,7 @@ from dataclasses import replace
 import pytest
 
 from socm import SOCM
+from socm import InputError, Scenario
 from socm.fleet import Event, Fleet, FleetError, TaskState
 
 PAPER_ROBOTS = {
@@ -338,3 +339,82 @@ def test_a_cue_task_is_refused_only_for_what_its_task_likely_needs():
     task, _ = fleet.submit(cue, now=1.0, policy="refuse")
     assert (task.status, task.assigned_to, task.missing) == ("dispatched", ["Rover"], [])
     assert task.coverage == pytest.approx(field.allocate(cue).coverage)  # of the completion
+
+
+# -- vehicles on a VDA 5050 network, and what robots can do ---------------------------------
+def test_a_vehicle_binding_is_kept_checked_and_held_by_one_robot(paper):
+    fleet, _ = online(paper, names=["Robot #1"])
+    events = fleet.register_robot("AGV 7", ["Land"], now=1.0,
+                                  vda={"manufacturer": "KIT", "serialNumber": "0007"})
+    assert events[0].data["vda"] == {"manufacturer": "KIT", "serialNumber": "0007"}
+    assert fleet.robots["AGV 7"].vda == {"manufacturer": "KIT", "serialNumber": "0007"}
+    assert fleet.by_vda({"manufacturer": "KIT", "serialNumber": "0007"}) == "AGV 7"
+    assert fleet.by_vda({"manufacturer": "KIT", "serialNumber": "0008"}) is None
+    with pytest.raises(FleetError, match="AGV 7") as taken:
+        fleet.register_robot("AGV 8", ["Land"], now=2.0,
+                             vda={"manufacturer": "KIT", "serialNumber": "0007"})
+    assert taken.value.code == "conflict"
+    for bad, where in (({"manufacturer": "K/T", "serialNumber": "1"}, "manufacturer"),
+                       ({"manufacturer": "KIT"}, "serialNumber"),
+                       ({"manufacturer": "KIT", "serialNumber": "1", "x": 1}, "x")):
+        with pytest.raises(InputError) as caught:
+            fleet.register_robot("AGV 9", ["Land"], now=2.0, vda=bad)
+        assert caught.value.code == "invalid_input" and caught.value.loc == ("vda", where)
+    assert replayed(paper, fleet_events(fleet, paper)).robots["AGV 7"].vda == \
+        {"manufacturer": "KIT", "serialNumber": "0007"}
+
+
+def fleet_events(fleet, paper):
+    """The events that build ``fleet``'s robots again (for a replay)."""
+    copy, events = Fleet(paper), []
+    for robot in fleet.robots.values():
+        events += copy.register_robot(robot.name, robot.capabilities, 0.0, vda=robot.vda)
+    return events
+
+
+def test_a_robot_that_lists_its_actions_takes_only_tasks_of_those(paper):
+    fleet, _ = online(paper)
+    fleet.report("Robot #2", now=1.0, actions=["pick", "drop"])
+    door, _ = fleet.submit("Door", now=2.0)  # Robot #2's by the map, but Door is a noop
+    assert door.assigned_to != ["Robot #2"] and door.status == "dispatched"
+    why = {r["robot"]: r.get("reason") for r in door.ranking}
+    assert why["Robot #2"] == "does not list action noop" and why[door.assigned_to[0]] is None
+    picked, _ = fleet.submit("Door", now=3.0, action={"actionType": "pick"})
+    assert picked.assigned_to == ["Robot #2"]
+    assert picked.action == {"actionType": "pick", "blockingType": "HARD",
+                             "actionParameters": []}
+    # robots that list no actions may do any; once every robot lists its own, a task
+    # nobody lists the action of waits, and under refuse fails at once
+    odd, _ = fleet.submit({"requires": ["Camera"]}, now=4.0, action={"actionType": "weld"})
+    assert odd.status == "queued"  # for Robot #1 (Camera, lists no actions), busy
+    for name in ("Robot #1", "Robot #3"):
+        fleet.report(name, now=4.5, actions=["pick"])
+    refused, _ = fleet.submit({"requires": ["Camera"]}, now=5.0, policy="refuse",
+                              action={"actionType": "weld"})
+    assert refused.status == "failed" and refused.reason == \
+        "no robot of the fleet lists action weld"
+    # a robot that stops listing its task's action gives the task back
+    events = fleet.report("Robot #2", now=6.0, actions=["drop"])
+    assert [e.type for e in events][:2] == ["robot_reported", "task_requeued"]
+    assert "no longer lists action pick" in events[1].reason
+    with pytest.raises(InputError) as caught:
+        fleet.report("Robot #1", now=7.0, actions="pick")
+    assert caught.value.loc == ("actions",)
+
+
+def test_a_learned_task_brings_its_own_action(paper):
+    data = paper.scenario_.to_data()
+    data["tasks"][0]["action"] = {"actionType": "openDoor", "blockingType": "SOFT",
+                                  "actionParameters": [{"key": "door", "value": "D1"}]}
+    model = SOCM(random_state=0).fit(Scenario.model_validate(data))
+    fleet, _ = online(model)
+    task_id = data["tasks"][0]["id"]
+    learned, _ = fleet.submit(task_id, now=1.0)
+    assert learned.action == data["tasks"][0]["action"]
+    assert learned.action_type == "openDoor"
+    by_symbol, _ = fleet.submit({"symbol": task_id}, now=2.0)
+    assert by_symbol.action_type == "openDoor"
+    assert fleet.submit({"requires": ["Camera"]}, now=3.0)[0].action is None
+    with pytest.raises(InputError) as caught:
+        fleet.submit(task_id, now=4.0, action={"actionType": "x", "blockingType": "HALF"})
+    assert caught.value.loc == ("action", "blockingType")

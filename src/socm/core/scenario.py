@@ -11,8 +11,11 @@ A scenario, as plain data (what a YAML or JSON file holds)::
       - {name: Rover, capabilities: {Camera: 0.5}}
 
 ``requires`` and ``capabilities`` are feature sets (:mod:`socm.core.names`).
-After validation both are always mappings, in the order given. Reading files
-is :mod:`socm.io`'s part; this module validates data.
+After validation both are always mappings, in the order given. A task may say
+what a robot does there, in VDA 5050's shape (``action: {actionType, blockingType,
+actionParameters}``), and a robot which vehicle it is on a VDA 5050 network
+(``vda: {manufacturer, serialNumber}``). Reading files is :mod:`socm.io`'s part;
+this module validates data.
 """
 
 from __future__ import annotations
@@ -32,8 +35,9 @@ from . import _io_hooks
 from .errors import InputError, Loc, ScenarioError, describe_value, format_loc
 from .names import clean_feature_name, clean_name, feature_weights, unknown
 
-__all__ = ["BUILTIN", "Feature", "Robot", "Scenario", "ScenarioWarning", "Task",
-           "as_scenario", "first_problem", "validate_robots", "validate_scenario"]
+__all__ = ["BUILTIN", "Action", "ActionParameter", "Feature", "Robot", "Scenario",
+           "ScenarioWarning", "Task", "VdaBinding", "as_scenario", "first_problem",
+           "validate_robots", "validate_scenario"]
 
 BUILTIN = {"paper": "paper.yaml", "field": "field.yaml"}
 # libyaml's dumper where PyYAML was built with it: same output, faster.
@@ -59,12 +63,43 @@ class Feature(_Model):
     group: Literal["sensor", "actuator", "descriptor"]
 
 
+#: A VDA 5050 manufacturer or serial number: a level of an MQTT topic, so the
+#: standard's characters only (section 6.3).
+VdaName = Annotated[str, Field(min_length=1, max_length=100, pattern=r"^[A-Za-z0-9_.:-]+$")]
+#: An action parameter's value (VDA 5050: array, boolean, number or string).
+ParameterValue = str | bool | int | float | list[str | bool | int | float]
+
+
+class ActionParameter(_Model):
+    key: Annotated[str, Field(min_length=1, max_length=200)]
+    value: ParameterValue
+
+
+class Action(_Model):
+    """What a robot does at a task, in VDA 5050's shape (section 6.8): its type, whether
+    it blocks driving (``HARD``: the robot stands still, the default), and parameters."""
+
+    actionType: Annotated[str, Field(min_length=1, max_length=200)]  # noqa: N815 (VDA 5050)
+    blockingType: Literal["NONE", "SOFT", "HARD"] = "HARD"  # noqa: N815
+    actionParameters: Annotated[list[ActionParameter], Field(max_length=100)] = []  # noqa: N815
+
+
+class VdaBinding(_Model):
+    """Which vehicle of a VDA 5050 network a robot is (its topics'
+    ``manufacturer/serialNumber``)."""
+
+    manufacturer: VdaName
+    serialNumber: VdaName  # noqa: N815 (VDA 5050's name)
+
+
 class Task(_Model):
-    """A task and the features it requires, each with a weight in (0, 1]."""
+    """A task and the features it requires, each with a weight in (0, 1], and what a
+    robot does there (``action``; none said: VDA 5050's ``noop``)."""
 
     id: Name
     name: Name | None = None
     requires: Requirements
+    action: Action | None = None
 
     @property
     def title(self) -> str:
@@ -73,10 +108,12 @@ class Task(_Model):
 
 
 class Robot(_Model):
-    """A robot and its capabilities, each with a weight in (0, 1]."""
+    """A robot and its capabilities, each with a weight in (0, 1], and, for a vehicle on a
+    VDA 5050 network, which one it is (``vda``)."""
 
     name: Name
     capabilities: FeatureSet = Field(default_factory=dict)
+    vda: VdaBinding | None = None
 
 
 class ScenarioWarning(UserWarning):
@@ -126,8 +163,11 @@ class Scenario(_Model):
             "name": self.name,
             "features": [{"name": f.name, "group": f.group} for f in self.features],
             "tasks": [{"id": t.id, **({"name": t.name} if t.name else {}),
-                       "requires": features(t.requires)} for t in self.tasks],
-            "robots": [{"name": r.name, "capabilities": features(r.capabilities)}
+                       "requires": features(t.requires),
+                       **({"action": t.action.model_dump()} if t.action else {})}
+                      for t in self.tasks],
+            "robots": [{"name": r.name, "capabilities": features(r.capabilities),
+                        **({"vda": r.vda.model_dump()} if r.vda else {})}
                        for r in self.robots],
         }
 

@@ -48,7 +48,7 @@ class FleetState(Protocol):
 
     def allocation(self, query: Query) -> Allocation: ...
 
-    def kind(self, needs: Mapping[str, float]) -> int: ...
+    def kind(self, needs: Mapping[str, float], action: str = "noop") -> int: ...
 
     def dispatched(self, task: TaskState, team: list[str], now: float, reason: str,
                    eta: dict[str, float] | None = None) -> Event: ...
@@ -98,8 +98,22 @@ class LiveView:
     # -- robots -----------------------------------------------------------------------
     @cached_property
     def _types(self) -> tuple[np.ndarray, list[dict[str, float]]]:
-        of, types = classes(r.capabilities for r in self._robots)
-        return np.array(of, dtype=np.intp), types
+        """Robots alike in their capabilities and in the actions they list."""
+        seen: dict[tuple[tuple[tuple[str, float], ...], tuple[str, ...] | None], int] = {}
+        of = [seen.setdefault((tuple(sorted(r.capabilities.items())), r.actions), len(seen))
+              for r in self._robots]
+        return np.array(of, dtype=np.intp), [dict(caps) for caps, _ in seen]
+
+    def able(self, task: TaskView) -> np.ndarray:
+        able = self._able.get(task.action)
+        if able is None:
+            able = self._able[task.action] = np.array([r.can(task.action)
+                                                        for r in self._robots], bool)
+        return able
+
+    @cached_property
+    def _able(self) -> dict[str, np.ndarray]:
+        return {}
 
     @property
     def type_of(self) -> np.ndarray:
@@ -212,9 +226,10 @@ class LiveView:
         views = {}
         for t in waiting:
             needs = fleet.allocation(t.query).needs
+            action = t.action_type
             views[t.id] = TaskView(t.id, t.number, t.priority, t.policy, t.query, needs,
-                                   fleet.kind(needs), task_place[t.id], t.duration or 0.0,
-                                   t.created)
+                                   fleet.kind(needs, action), task_place[t.id],
+                                   t.duration or 0.0, t.created, action)
         return views
 
     @property

@@ -51,6 +51,7 @@ class RobotRegistered(TypedDict):
     status: str
     battery: float | None
     location: Location | None
+    vda: NotRequired[dict[str, str]]  # a vehicle on a VDA 5050 network
 
 
 class RobotReported(TypedDict, total=False):
@@ -60,6 +61,7 @@ class RobotReported(TypedDict, total=False):
     battery: float
     location: Location
     capabilities: dict[str, float]
+    actions: list[str] | None  # the action types it can do (None: any)
 
 
 class RobotSent(TypedDict):
@@ -81,6 +83,7 @@ class TaskSubmitted(TypedDict):
     earliest_start: float | None
     location: NotRequired[Location | None]
     duration: NotRequired[float | None]
+    action: NotRequired[dict[str, Any]]  # what is done there, in VDA 5050's shape
 
 
 class TaskDispatched(TypedDict):

@@ -34,9 +34,12 @@ from .state import (
     ROBOT_STATUSES,
     RobotState,
     TaskState,
+    check_action,
+    check_actions,
     check_battery,
     check_duration,
     check_location,
+    check_vda,
 )
 
 __all__ = ["MAX_ALLOCATIONS", "RANKING_KEPT", "Fleet", "FleetError"]
@@ -108,7 +111,8 @@ class Fleet:
         self._live: Allocator | None = None  # the model over the registered robots
         # query -> its allocation on the live model: tasks asking the same share it
         self._allocations: dict[Query, Allocation] = {}
-        self._kinds: dict[tuple[tuple[str, float], ...], int] = {}  # needs -> its kind
+        # needs and action -> the kind of task the planner sees
+        self._kinds: dict[tuple[tuple[tuple[str, float], ...], str], int] = {}
         self.generation = 0  # robots, their capabilities or the model changed
         # what the planner is told of since it last decided
         self._changed = False
@@ -150,14 +154,26 @@ class Fleet:
     # -- commands -------------------------------------------------------------------------
     def register_robot(self, name: str, capabilities: object, now: float, *,
                        status: str = "idle", battery: float | None = None,
-                       location: Mapping[str, float] | None = None) -> list[Event]:
+                       location: Mapping[str, float] | None = None,
+                       vda: Mapping[str, str] | None = None) -> list[Event]:
+        """A new robot; ``vda``: which vehicle of a VDA 5050 network it is
+        (``{manufacturer, serialNumber}``, each once in the fleet)."""
         name = clean_name(name, "a robot name", ("name",))
         if name in self.robots:
             raise FleetError(f"robot '{name}' exists already", ("name",))
         caps = self._capabilities(capabilities)
         check_choice("status", status, ROBOT_STATUSES)
-        data = {"capabilities": caps, "status": status, "battery": check_battery(battery),
-                "location": check_location(location)}
+        data: dict[str, Any] = {"capabilities": caps, "status": status,
+                                "battery": check_battery(battery),
+                                "location": check_location(location)}
+        if vda is not None:
+            binding = check_vda(vda)
+            holder = self.by_vda(binding)
+            if holder is not None:
+                raise FleetError(f"robot '{holder}' is that vehicle already "
+                                 f"({binding['manufacturer']}/{binding['serialNumber']})",
+                                 ("vda",))
+            data["vda"] = binding
         return self._run([Event(EventType.ROBOT_REGISTERED, now, robot=name,
                                 reason="registered", data=data)], now)
 
@@ -172,10 +188,12 @@ class Fleet:
 
     def report(self, name: str, now: float, *, status: str | None = None,
                battery: float | None = None, location: Mapping[str, float] | None = None,
-               capabilities: object = None) -> list[Event]:
-        """A robot's report: a heartbeat, and whatever changed (an event only then)."""
+               capabilities: object = None, actions: Iterable[str] | None = None
+               ) -> list[Event]:
+        """A robot's report: a heartbeat, and whatever changed (an event only then).
+        ``actions``: the action types it can do (from a VDA 5050 factsheet)."""
         change = self.report_changes(name, status=status, battery=battery, location=location,
-                                     capabilities=capabilities)
+                                     capabilities=capabilities, actions=actions)
         robot = self.robots[name]
         if robot.stale(now, self.heartbeat_timeout) and robot.status != "offline":
             self._changed = True  # heard from again before it was taken offline
@@ -189,16 +207,20 @@ class Fleet:
             lost = change.get("status") in LOST
             losing = "capabilities" in change and self._team_loses(task, name,
                                                                    change["capabilities"])
-            if lost or losing:
+            cannot = "actions" in change and change["actions"] is not None \
+                and task.action_type not in change["actions"]
+            if lost or losing or cannot:
                 why = (f"robot '{name}' is {change['status']}" if lost else
-                       f"robot '{name}' lost a capability the task needs")
+                       f"robot '{name}' lost a capability the task needs" if losing else
+                       f"robot '{name}' no longer lists action {task.action_type}")
                 events.append(self._requeue(task, now, name, why))
         return self._run(events, now)
 
     def report_changes(self, name: str, *, status: str | None = None,
                        battery: float | None = None,
                        location: Mapping[str, float] | None = None,
-                       capabilities: object = None) -> dict[str, Any]:
+                       capabilities: object = None, actions: Iterable[str] | None = None
+                       ) -> dict[str, Any]:
         """What a report would change (checked, nothing applied): ``{}`` for a bare
         heartbeat."""
         robot = self.robot(name)
@@ -215,18 +237,23 @@ class Fleet:
             caps = self._capabilities(capabilities)
             if caps != robot.capabilities:
                 change["capabilities"] = caps
+        if actions is not None:
+            listed = check_actions(actions)
+            if tuple(listed) != robot.actions:
+                change["actions"] = listed
         return change
 
     def submit(self, query: object, now: float, *, priority: int = 0, policy: str = "allocate",
                labels: Iterable[object] = (), requester: str | None = None,
                request_id: str | None = None, earliest_start: float | None = None,
                location: Mapping[str, float] | None = None, duration: float | None = None,
-               task_id: str | None = None, loc: Loc = ("query",)
-               ) -> tuple[TaskState, list[Event]]:
+               action: Mapping[str, Any] | None = None, task_id: str | None = None,
+               loc: Loc = ("query",)) -> tuple[TaskState, list[Event]]:
         """A new task; the same ``request_id`` again returns the first task and does
         nothing (a client may retry safely). Errors about the query are at ``loc``.
         Its id is ``task-<number>``, unless the caller names it (``task_id``: the
-        simulator names a mission's tasks as the mission does)."""
+        simulator names a mission's tasks as the mission does). ``action``: what is
+        done there (VDA 5050's shape), else the learned task's own, if it says one."""
         if request_id is not None:
             known = self.retention.request(request_id, self.by_request)
             if known is not None:
@@ -248,6 +275,9 @@ class Fleet:
                 "request_id": request_id, "earliest_start": earliest_start}
         if location is not None or duration is not None:  # (absent from older logs)
             data.update(location=check_location(location), duration=check_duration(duration))
+        said = self._action(q, action)
+        if said is not None:
+            data["action"] = said
         events = self._run([Event(EventType.TASK_SUBMITTED, now, task=task_id,
                                   reason="submitted", data=data)], now)
         return self.tasks[task_id], events
@@ -385,7 +415,7 @@ class Fleet:
             assert event.robot is not None
             self.robots[event.robot] = RobotState(
                 event.robot, dict(data["capabilities"]), data["status"], data["battery"],
-                data["location"], last_report=t)
+                data["location"], last_report=t, vda=data.get("vda"))
             self._fleet_changed()
             self._note_idle(event.robot)
         elif kind == EventType.ROBOT_REMOVED:
@@ -404,7 +434,10 @@ class Fleet:
             if "capabilities" in data:
                 robot.capabilities = dict(data["capabilities"])
                 self._fleet_changed()
-            if "status" in data or "capabilities" in data:
+            if "actions" in data:
+                robot.actions = None if data["actions"] is None else tuple(data["actions"])
+                self._fleet_changed()
+            if "status" in data or "capabilities" in data or "actions" in data:
                 self._changed = True
                 if data.get("status") in LOST:
                     self._note(self.freed_log, robot.name)  # down: its plans are undone
@@ -484,11 +517,23 @@ class Fleet:
         missing = [f for f in need if not any(robots[n].capabilities.get(f, 0.0) >= need[f]
                                               for n in team)]
         data: dict[str, Any] = {"robots": list(team), "coverage": covered, "missing": missing,
-                                "ranking": [dict(r) for r in a.ranking[:RANKING_KEPT]]}
+                                "ranking": self._ranking(a, task)}
         if eta is not None and task.location is not None:
             data["eta"] = {n: float(eta[n]) for n in team}
         return Event(EventType.TASK_DISPATCHED, now, robot=team[0], task=task.id,
                      reason=reason, data=data)
+
+    def _ranking(self, a: Allocation, task: TaskState) -> list[dict[str, Any]]:
+        """The best of ``a``'s ranking, each robot that may not do the task's action said
+        so (a protocol-level check on top of the map's coverage)."""
+        out = []
+        for entry in a.ranking[:RANKING_KEPT]:
+            entry = dict(entry)
+            robot = self.robots.get(entry["robot"])
+            if robot is not None and not robot.can(task.action_type):
+                entry["reason"] = f"does not list action {task.action_type}"
+            out.append(entry)
+        return out
 
     def refused(self, task: TaskState, now: float, missing: list[str], reason: str) -> Event:
         """The event that fails a queued task no robot of the fleet can do."""
@@ -515,10 +560,30 @@ class Fleet:
             a = self._allocations[query] = self.live_model().allocate(query)
         return a
 
-    def kind(self, needs: Mapping[str, float]) -> int:
-        """The kind of task of ``needs`` (tasks of one kind need the same), numbered as
-        first seen (afresh once robots or the model change)."""
-        return self._kinds.setdefault(tuple(sorted(needs.items())), len(self._kinds))
+    def kind(self, needs: Mapping[str, float], action: str = "noop") -> int:
+        """The kind of task of ``needs`` and ``action`` (tasks of one kind need the same
+        and do the same), numbered as first seen (afresh once robots or the model
+        change)."""
+        key = (tuple(sorted(needs.items())), action)
+        return self._kinds.setdefault(key, len(self._kinds))
+
+    def by_vda(self, binding: Mapping[str, str]) -> str | None:
+        """The robot that is the VDA 5050 vehicle ``binding``, if any."""
+        key = (binding["manufacturer"], binding["serialNumber"])
+        return next((r.name for r in self.robots.values()
+                     if r.vda is not None and (r.vda["manufacturer"],
+                                               r.vda["serialNumber"]) == key), None)
+
+    def _action(self, query: Query, action: Mapping[str, Any] | None
+                ) -> dict[str, Any] | None:
+        """What is done at a task: ``action`` as given, else the learned task's."""
+        if action is not None:
+            return check_action(action)
+        learned = query.task_id
+        if learned is None:
+            return None
+        task = next(t for t in self.model.scenario_.tasks if t.id == learned)
+        return task.action.model_dump() if task.action is not None else None
 
     def _requeue(self, task: TaskState, now: float, robot: str, why: str) -> Event:
         return Event(EventType.TASK_REQUEUED, now, robot=robot, task=task.id, reason=why)

@@ -19,12 +19,16 @@ import math
 from dataclasses import dataclass, field
 from typing import Any, Literal, get_args
 
+from pydantic import ValidationError
+
 from ..core.errors import InputError, Loc
 from ..core.query import Query
+from ..core.scenario import Action, VdaBinding
 from .events import ENDINGS, Event, EventType, Location
 
 __all__ = ["LOST", "OPEN", "ROBOT_STATUSES", "TASK_STATUSES", "RobotState", "RobotStatus",
-           "TaskState", "TaskStatus", "check_battery", "check_duration", "check_location"]
+           "TaskState", "TaskStatus", "check_action", "check_actions", "check_battery",
+           "check_duration", "check_location", "check_vda"]
 
 RobotStatus = Literal["idle", "working", "charging", "error", "offline"]
 TaskStatus = Literal["queued", "dispatched", "underway", "completed", "failed", "canceled"]
@@ -36,6 +40,8 @@ OPEN = ("queued", "dispatched", "underway")
 LOST = ("error", "offline")
 #: The longest a task may be said to take, in seconds (a year).
 MAX_DURATION = 366 * 86400.0
+#: Action types a robot may list (a VDA 5050 factsheet's ``agvActions``), at most.
+MAX_ACTIONS = 1000
 
 
 @dataclass
@@ -49,6 +55,8 @@ class RobotState:
     task: str | None = None
     bound_for: Location | None = None  # where the fleet sent it, until it reports a location
     arrives: float = 0.0               # when it is there
+    vda: dict[str, str] | None = None  # its VDA 5050 manufacturer and serialNumber
+    actions: tuple[str, ...] | None = None  # the action types it can do (None: any)
 
     def stale(self, now: float, timeout: float) -> bool:
         return now - self.last_report > timeout
@@ -60,6 +68,10 @@ class RobotState:
     def going(self, now: float, timeout: float) -> bool:
         """Neither down nor silent: a planner may plan for it."""
         return self.status not in LOST and not self.stale(now, timeout)
+
+    def can(self, action: str) -> bool:
+        """May it do a task of ``action`` (a type it lists, or it lists none)?"""
+        return self.actions is None or action in self.actions
 
 
 @dataclass
@@ -76,6 +88,7 @@ class TaskState:
     earliest_start: float | None = None
     location: Location | None = None
     duration: float | None = None
+    action: dict[str, Any] | None = None  # what is done there (VDA 5050's shape)
     status: str = "queued"
     assigned_to: list[str] = field(default_factory=list)
     coverage: float | None = None
@@ -93,8 +106,13 @@ class TaskState:
         assert event.task is not None
         return cls(event.task, d["number"], Query.parse(d["query"]), event.time, d["priority"],
                    d["policy"], list(d["labels"]), d["requester"], d["request_id"],
-                   d["earliest_start"], d.get("location"), d.get("duration"),
+                   d["earliest_start"], d.get("location"), d.get("duration"), d.get("action"),
                    reason=event.reason)
+
+    @property
+    def action_type(self) -> str:
+        """The type of what is done there: VDA 5050's ``noop`` when none is said."""
+        return str((self.action or {}).get("actionType", "noop"))
 
     @classmethod
     def replayed(cls, events: list[Event]) -> TaskState:
@@ -159,3 +177,41 @@ def check_duration(value: object) -> float | None:
         raise InputError(f"duration must be a number of seconds from 0 to {MAX_DURATION:g}, "
                          f"got {value!r}", ("duration",), code="out_of_range")
     return float(value)
+
+
+def check_action(value: object) -> dict[str, Any]:
+    """What is done at a task, in VDA 5050's shape (:class:`~socm.core.scenario.Action`)."""
+    action: Action = _checked(Action, value, ("action",))
+    return action.model_dump()
+
+
+def check_vda(value: object) -> dict[str, str]:
+    """Which VDA 5050 vehicle a robot is (:class:`~socm.core.scenario.VdaBinding`)."""
+    binding: VdaBinding = _checked(VdaBinding, value, ("vda",))
+    return binding.model_dump()
+
+
+def check_actions(value: object) -> list[str]:
+    """The action types a robot can do: distinct names, in the order given."""
+    if isinstance(value, str | bytes) or not isinstance(value, list | tuple):
+        raise InputError(f"actions must be a list of action types, got {value!r:.60}",
+                         ("actions",), code="wrong_type")
+    if len(value) > MAX_ACTIONS:
+        raise InputError(f"at most {MAX_ACTIONS} action types", ("actions",),
+                         code="too_large")
+    for i, item in enumerate(value):
+        if not isinstance(item, str) or not 0 < len(item) <= 200:
+            raise InputError(f"an action type is a name of 1 to 200 characters, got "
+                             f"{item!r:.60}", ("actions", i), code="wrong_type")
+    return list(dict.fromkeys(value))
+
+
+def _checked(model: type[Any], value: object, loc: Loc) -> Any:
+    """``value`` validated by the pydantic ``model``: one located InputError if not."""
+    try:
+        return model.model_validate(value)
+    except ValidationError as exc:
+        first = exc.errors(include_url=False)[0]
+        message = str(first["msg"])
+        raise InputError(message[:1].lower() + message[1:], (*loc, *first["loc"]),
+                         code="invalid_input") from None

@@ -34,7 +34,9 @@ class AuctionPlanner(PlansAhead):
             for task in waiting:
                 eta = {n: at + view.travel_time(place, task.place)
                        for n, (place, at) in ends.items()}
-                order = [n for _, n in sorted((at, n) for n, at in eta.items())]
+                may = view.able(task)
+                order = [n for _, n in sorted((at, n) for n, at in eta.items())
+                         if may[view.index[n]]]
                 need, able = capable(task.needs, [view.capabilities(n) for n in order])
                 robots = soonest_team(need, able, order)
                 if robots is None:

@@ -77,10 +77,10 @@ class TaskView:
 
     ``id`` is the fleet's id (actions name it; the simulator names a mission's
     tasks as the mission does); ``number`` is its arrival order; ``needs`` what a
-    robot or team must
-    cover (the requirements, or what a cue most likely needs); tasks of one
-    ``kind`` have the same needs. ``duration`` is an estimate in seconds (0 when
-    not given)."""
+    robot or team must cover (the requirements, or what a cue most likely needs);
+    ``action`` the type of what is done there (VDA 5050's ``actionType``); tasks of
+    one ``kind`` have the same needs and action. ``duration`` is an estimate in
+    seconds (0 when not given)."""
 
     id: str
     number: int
@@ -92,6 +92,7 @@ class TaskView:
     place: int
     duration: float
     arrival: float
+    action: str = "noop"
 
 
 class FleetView(Protocol):
@@ -174,6 +175,11 @@ class FleetView(Protocol):
 
     def allocation(self, query: Query) -> Allocation:
         """The map's answer to ``query`` over the fleet's robots (ranking, coverage)."""
+
+    def able(self, task: TaskView) -> np.ndarray:
+        """Which robots (rows) may do ``task`` at all, whatever they cover: a robot that
+        says which actions it can do (a VDA 5050 factsheet) only tasks of those. Robots
+        of one type are alike in this too."""
 
 
 @dataclass(frozen=True)

@@ -366,8 +366,10 @@ class CbbaPlanner(PlansAhead):
         ends = [self.tail(view, n, free) for n in agents]
         roles = [(k, f) for k, task in enumerate(waiting) for f in task.needs]
         caps = [view.capabilities(n) for n in agents]
-        able = np.array([[c.get(f, 0.0) >= waiting[k].needs[f] for k, f in roles]
-                         for c in caps], bool)
+        rows = [view.index[n] for n in agents]
+        may = [view.able(task)[rows] for task in waiting]  # by the action each does
+        able = np.array([[c.get(f, 0.0) >= waiting[k].needs[f] and may[k][a]
+                          for k, f in roles] for a, c in enumerate(caps)], bool)
         places = np.unique([*(p for p, _ in ends), *(task.place for task in waiting)])
         local = {int(p): i for i, p in enumerate(places)}
         won = cbba(able.reshape(len(agents), len(roles)),

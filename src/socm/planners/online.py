@@ -25,7 +25,7 @@ import numpy as np
 
 from ..core.query import Query
 from ._teams import minimal_teams
-from .base import Action, Assign, FleetView, GoAhead, Plan, PlanContext
+from .base import Action, Assign, FleetView, GoAhead, Plan, PlanContext, TaskView
 
 __all__ = ["GreedyPlanner", "SocmPlanner"]
 
@@ -57,6 +57,7 @@ class _Online:
         self._generation: int | None = None
         self._kinds: dict[int, _Kind] = {}
         self._needs: dict[int, dict[str, float]] = {}
+        self._sample: dict[int, TaskView] = {}  # a task of each kind (what it does)
         self._waiting: dict[int, dict[str, None]] = {}  # kind -> undecided tasks
         self._kind_of: dict[str, int] = {}  # of the undecided tasks
         self._held: dict[str, list[str]] = {}  # task -> its team, while some are busy
@@ -66,7 +67,8 @@ class _Online:
         decision = _Decision(self, view)
         if view.generation != self._generation:  # other robots or another model: the
             # kinds are numbered afresh, and a hold with a robot that left is decided anew
-            self._generation, self._kinds, self._needs = view.generation, {}, {}
+            self._generation, self._kinds = view.generation, {}
+            self._needs, self._sample = {}, {}
             undecided = [t for tasks in self._waiting.values() for t in tasks]
             self._waiting, self._kind_of = {}, {}
             for task_id, team in list(self._held.items()):
@@ -82,14 +84,15 @@ class _Online:
         table = self._kinds.get(kind)
         if table is None:
             need = self._needs[kind]
+            _, first = np.unique(view.type_of, return_index=True)  # one robot a type
             coverage = np.zeros(len(view.types))
             if self.by_coverage:  # the map's coverage of the kind, per type of robot
-                _, first = np.unique(view.type_of, return_index=True)  # one robot a type
                 ranking = view.allocation(Query.parse({"requires": need})).ranking
                 by_robot = {r["robot"]: r["coverage"] for r in ranking}
                 coverage = np.array([by_robot[view.names[i]] for i in first])
-            table = self._kinds[kind] = _Kind(minimal_teams(need, view.types),
-                                              len(view.types), coverage)
+            may = view.able(self._sample[kind])[first]  # types that may do what it does
+            teams = [t for t in minimal_teams(need, view.types) if may[list(t)].all()]
+            table = self._kinds[kind] = _Kind(teams, len(view.types), coverage)
         return table
 
 
@@ -237,6 +240,7 @@ class _Decision:
     def _wait(self, task_id: str) -> None:
         task = self.view.task(task_id)
         self.p._needs.setdefault(task.kind, dict(task.needs))
+        self.p._sample.setdefault(task.kind, task)
         self.p._waiting.setdefault(task.kind, {})[task_id] = None
         self.p._kind_of[task_id] = task.kind
 

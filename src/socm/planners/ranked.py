@@ -42,11 +42,13 @@ class RankedPlanner:
         free = {view.names[int(i)] for i in np.flatnonzero(view.free)}
         if not free:
             return Plan(actions)
-        asked: dict[Query, _Asked] = {}  # tasks asking the same share what the fleet says
+        # tasks asking the same and doing the same share what the fleet says of them
+        asked: dict[tuple[Query, str], _Asked] = {}
         for task in view.queue:
-            if task.query not in asked:
-                asked[task.query] = _Asked.of(view, view.allocation(task.query))
-            action = asked[task.query].decide(task, free)
+            key = (task.query, task.action)
+            if key not in asked:
+                asked[key] = _Asked.of(view, view.allocation(task.query), view.able(task))
+            action = asked[key].decide(task, free)
             if action is None:
                 continue
             actions.append(action)
@@ -59,11 +61,13 @@ class RankedPlanner:
 
 @dataclass
 class _Asked:
-    """What one query's allocation says of the whole fleet: its robots in rank order,
-    which can fully do it, and which requirements each fills (for teams)."""
+    """What one query's allocation says of the whole fleet: its robots in rank order
+    (those that may do the task's action only), which can fully do it, and which
+    requirements each fills (for teams)."""
 
     allocation: Allocation
     order: list[str]
+    cover: list[float]
     able: list[bool]
     best_lacks: list[str]  # what the best-ranked robot lacks
     weights: np.ndarray
@@ -71,9 +75,10 @@ class _Asked:
     whole: bool  # could the whole fleet form a team that covers it?
 
     @classmethod
-    def of(cls, view: FleetView, a: Allocation) -> _Asked:
+    def of(cls, view: FleetView, a: Allocation, may: np.ndarray) -> _Asked:
         need = a.needs
-        order = [r["robot"] for r in a.ranking]
+        ranking = [r for r in a.ranking if may[view.index[r["robot"]]]]
+        order = [r["robot"] for r in ranking]
         able = [not split_coverage(need, view.capabilities(n))[1] for n in order]
         weights = np.array([need.get(f, 0.0) for f in view.feature_names])
         caps = np.array([[view.capabilities(n).get(f, 0.0) for f in view.feature_names]
@@ -81,11 +86,14 @@ class _Asked:
         capable = caps >= weights[None, :]
         whole = smallest_team(weights, capable, list(range(len(order))), MAX_TEAM).complete
         best_lacks = split_coverage(need, view.capabilities(order[0]))[1] if order else []
-        return cls(a, order, able, best_lacks, weights, capable, whole)
+        return cls(a, order, [r["coverage"] for r in ranking], able, best_lacks, weights,
+                   capable, whole)
 
     def decide(self, task: TaskView, free: set[str]) -> Assign | Refuse | None:
         free_order = [i for i, name in enumerate(self.order) if name in free]
         if task.policy == "refuse":
+            if not self.order:
+                return Refuse(task.id, (), f"no robot of the fleet lists action {task.action}")
             if not any(self.able):
                 return Refuse(task.id, tuple(self.best_lacks),
                               f"no robot of the fleet can do it (the best lacks "
@@ -94,8 +102,7 @@ class _Asked:
         elif task.policy == "coalition" and not any(self.able[i] for i in free_order):
             team = self._team(free_order)
         else:
-            cover = [r["coverage"] for r in self.allocation.ranking]
-            team = [i for i in free_order if cover[i] > 0][:1]
+            team = [i for i in free_order if self.cover[i] > 0][:1]
         return Assign(task.id, tuple(self.order[i] for i in team)) if team else None
 
     def _team(self, free_order: list[int]) -> list[int]:

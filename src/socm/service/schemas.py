@@ -14,6 +14,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from ..core.allocation import POLICIES
 from ..core.query import Query
+from ..core.scenario import Action, VdaBinding
 from ..fleet import Event, RobotState, RobotStatus, TaskState, TaskStatus
 from ..fleet.state import MAX_DURATION
 
@@ -50,6 +51,7 @@ class RobotIn(_In):
     location: Location | None = None
     battery: Weight | None = None
     status: RobotStatus = "idle"
+    vda: VdaBinding | None = Field(None, description="the vehicle it is on a VDA 5050 network")
 
 
 class RobotStateIn(_In):
@@ -83,6 +85,8 @@ class TaskIn(QueryIn):
     location: Location | None = None
     duration: Annotated[float, Field(ge=0, le=MAX_DURATION, allow_inf_nan=False,
                                      description="its expected duration, seconds")] | None = None
+    action: Action | None = Field(None, description="what is done there, in VDA 5050's shape "
+                                                    "(default: the learned task's, or noop)")
 
 
 class FailIn(_In):
@@ -109,6 +113,8 @@ class RobotOut(BaseModel):
     task_id: str | None
     unix_millis_time: int
     stale: bool
+    vda: dict[str, str] | None = None  # {manufacturer, serialNumber}
+    actions: list[str] | None = None   # the action types it can do (None: any)
 
 
 def robot_out(robot: RobotState, now: float, timeout: float) -> dict:
@@ -116,7 +122,8 @@ def robot_out(robot: RobotState, now: float, timeout: float) -> dict:
     return {"name": robot.name, "status": robot.status, "battery": robot.battery,
             "location": robot.location, "capabilities": dict(robot.capabilities),
             "task_id": robot.task, "unix_millis_time": _millis(robot.last_report),
-            "stale": robot.stale(now, timeout)}
+            "stale": robot.stale(now, timeout), "vda": robot.vda,
+            "actions": None if robot.actions is None else list(robot.actions)}
 
 
 class Booking(BaseModel):
@@ -133,6 +140,7 @@ class RankedRobot(BaseModel):
     robot: str
     distance: float
     coverage: float
+    reason: str | None = None  # why it may not take the task whatever it covers
 
 
 class TaskOut(BaseModel):
@@ -148,6 +156,7 @@ class TaskOut(BaseModel):
     ranking: list[RankedRobot]
     location: LocationOut | None
     duration: float | None
+    action: dict | None  # what is done there (VDA 5050's shape; none: noop)
     eta: dict[str, int]  # when each robot is expected at the task
     unix_millis_start_time: int | None
     unix_millis_finish_time: int | None
@@ -171,6 +180,7 @@ def task_out(task: TaskState) -> dict:
         "ranking": [dict(r) for r in task.ranking],
         "location": task.location,
         "duration": task.duration,
+        "action": task.action,
         "eta": {n: _millis(t) for n, t in task.eta.items()},
         "unix_millis_start_time": _millis(task.started),
         "unix_millis_finish_time": _millis(task.finished),

@@ -6,6 +6,7 @@ own arrays, nothing copied), and a plan carried out in simulated time
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from functools import cached_property
 
 import numpy as np
 
@@ -71,6 +72,13 @@ class EngineView:
 
     def allocation(self, query: Query) -> Allocation:
         return self._engine.fleet.allocation(query)
+
+    def able(self, task: TaskView) -> np.ndarray:
+        return self._everyone  # a mission's robots may do any of its tasks
+
+    @cached_property
+    def _everyone(self) -> np.ndarray:
+        return np.ones(len(self.names), bool)
 
 
 def carry_out(engine: Engine, plan: Plan) -> int:

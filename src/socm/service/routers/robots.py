@@ -28,7 +28,8 @@ async def register_robot(body: RobotIn, store: Store, who: Caller):
     def command(fleet, now):
         events = fleet.register_robot(
             body.name, body.capabilities, now, status=body.status, battery=body.battery,
-            location=body.location.model_dump() if body.location else None)
+            location=body.location.model_dump() if body.location else None,
+            vda=body.vda.model_dump() if body.vda else None)
         return _robot(fleet, events[0].robot, now), events
 
     return respond(await store.run(store.write, command, beat=body.name),

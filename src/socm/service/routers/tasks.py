@@ -29,7 +29,8 @@ async def submit_task(body: TaskIn, store: Store, who: Caller):
             requester=who.name, request_id=body.request_id,
             earliest_start=None if start is None else start / 1000,
             location=body.location.model_dump() if body.location else None,
-            duration=body.duration, loc=("body",))
+            duration=body.duration,
+            action=body.action.model_dump() if body.action else None, loc=("body",))
         return (task_out(task), bool(events)), events
 
     task, created = await store.run(store.write, command)

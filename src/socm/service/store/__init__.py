@@ -110,7 +110,8 @@ class FleetStore:
         fleet = Fleet(model, self.heartbeat_timeout)
         new = fleet.switch_model(model, now, label or "initial model", model_id=model_id)
         for robot in model.scenario_.robots:
-            new += fleet.register_robot(robot.name, robot.capabilities, now, status="offline")
+            new += fleet.register_robot(robot.name, robot.capabilities, now, status="offline",
+                                        vda=robot.vda.model_dump() if robot.vda else None)
         self.log.append(conn, new, self.log.last_seq(conn))
 
     def model_sha256(self) -> str:
