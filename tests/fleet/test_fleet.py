@@ -6,8 +6,7 @@ from dataclasses import replace
 
 import pytest
 
-from socm import SOCM
-from socm import InputError, Scenario
+from socm import SOCM, InputError, Scenario
 from socm.fleet import Event, Fleet, FleetError, TaskState
 
 PAPER_ROBOTS = {
