@@ -7,7 +7,6 @@ restarts of the service. ``follow=false`` ends the stream at the newest event.
 
 from __future__ import annotations
 
-import asyncio
 import json
 from typing import Annotated
 
@@ -16,38 +15,11 @@ from fastapi.responses import StreamingResponse
 
 from ...core.errors import InputError
 from ..deps import Caller, Store
+from ..store.follow import follow as follow_log
 
 router = APIRouter(tags=["events"])
-#: Seconds between looks at the log while nothing is new (GLANCE: at this process's
-#: own commits), and between keep-alives.
-POLL, GLANCE, KEEPALIVE = 0.05, 0.005, 15.0
 MAX_SEQ = 2**62
 Seq = Annotated[int, Query(ge=0, le=MAX_SEQ, description="the last seq seen")]
-
-
-async def _follow(store, after: int, follow: bool, stopping: asyncio.Event,
-                  task: str | None = None):
-    """Batches of events after ``after`` (of one ``task``): until the newest, or
-    (``follow``) forever."""
-    quiet, seen = 0, None  # glances since the last event; what the counter said
-    every, keepalive = round(POLL / GLANCE), round(KEEPALIVE / GLANCE)
-    while not stopping.is_set():
-        # the log is read when this process committed something, and every POLL for
-        # other processes' events; in between, a glance at a counter every GLANCE
-        if seen != store.committed or quiet % every == 0:
-            seen = store.committed
-            batch = await store.run(store.events_after, after, task=task)
-            if batch:
-                after = batch[-1]["seq"]
-                quiet = 0
-                yield batch
-                continue
-            if not follow:
-                return
-        await asyncio.sleep(GLANCE)
-        quiet += 1
-        if quiet % keepalive == 0:
-            yield []
 
 
 @router.get("/events", response_class=StreamingResponse,
@@ -67,7 +39,8 @@ async def stream_events(request: Request, store: Store, who: Caller, after: Seq 
     stopping = request.app.state.stopping
 
     async def messages():
-        async for batch in _follow(store, after, follow, stopping, task):
+        async for batch in follow_log(store, after, stopping, until_newest=not follow,
+                                      task=task):
             if not batch:
                 yield ": keep-alive\n\n"
             for event in batch:
@@ -97,7 +70,7 @@ async def socket_events(websocket: WebSocket, after: int = 0):
             token = sent if isinstance(sent, str) else None
         await store.run(store.principal, token)
         start = min(max(0, after), MAX_SEQ)  # (SQLite's integers end at 2**63)
-        async for batch in _follow(store, start, True, websocket.app.state.stopping):
+        async for batch in follow_log(store, start, websocket.app.state.stopping):
             for event in batch:
                 await websocket.send_json(event)
     except InputError as exc:
