@@ -417,3 +417,33 @@ def test_a_learned_task_brings_its_own_action(paper):
     with pytest.raises(InputError) as caught:
         fleet.submit(task_id, now=4.0, action={"actionType": "x", "blockingType": "HALF"})
     assert caught.value.loc == ("action", "blockingType")
+
+
+def test_a_vehicle_stays_working_after_a_cancel_until_it_says_it_stopped(paper):
+    fleet, _ = online(paper, names=["Robot #1"])
+    fleet.register_robot("AGV 1", PAPER_ROBOTS["Robot #2"], now=0.0,
+                         vda={"manufacturer": "KIT", "serialNumber": "1"})
+    door, _ = fleet.submit("Door", now=1.0)
+    assert door.assigned_to == ["AGV 1"]
+    events = fleet.cancel(door.id, now=2.0, by="operator")
+    assert [(e.type, e.robot) for e in events] == [("task_canceled", None),
+                                                   ("robot_reported", "AGV 1")]
+    assert fleet.robots["AGV 1"].status == "working" and "until its vehicle" in events[1].reason
+    second, _ = fleet.submit("Door", now=3.0)
+    assert second.assigned_to != ["AGV 1"]  # not while it may still be moving
+    fleet.report("AGV 1", now=4.0, status="idle")  # its transport: the vehicle stopped
+    assert fleet.robots["AGV 1"].task is None or fleet.robots["AGV 1"].task == second.id
+
+
+def test_a_robot_that_rejects_its_task_is_not_given_it_again(paper):
+    fleet, _ = online(paper)
+    door, _ = fleet.submit("Door", now=1.0)
+    assert door.assigned_to == ["Robot #2"]
+    events = fleet.reject(door.id, "Robot #2", now=2.0, reason="vehicle KIT/1 rejected it")
+    assert events[0].type == "task_requeued" and events[0].data == {"refused_by": "Robot #2"}
+    assert door.refused_by == ["Robot #2"] and door.assigned_to not in ([], ["Robot #2"])
+    ranking = {r["robot"] for r in door.ranking}
+    assert "Robot #2" in ranking  # the map still ranks it; it is only not asked again
+    with pytest.raises(FleetError):
+        fleet.reject(door.id, "Robot #2", now=3.0, reason="again")
+    assert replayed(paper, fleet_events(fleet, paper)).robots.keys() == fleet.robots.keys()

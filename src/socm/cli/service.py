@@ -55,6 +55,11 @@ class RobotStatus(StrEnum):
 
 same_choices(RobotStatus, ROBOT_STATUSES)
 
+
+class VdaVersion(StrEnum):
+    v2_0_0 = "2.0.0"
+    v2_1_0 = "2.1.0"
+
 DbOpt = Annotated[str, typer.Option("--db", help="Database URL: sqlite:///PATH or "
                                                  "postgresql+psycopg://USER@HOST/DB.")]
 UrlOpt = Annotated[str, typer.Option("--url", envvar="SOCM_URL", help="The service's URL.")]
@@ -100,13 +105,32 @@ def serve_cmd(
     speed: Annotated[float, typer.Option(
         min=1e-6, max=1e6, help="Robots' speed in m/s, for the planners' travel times.")
                      ] = 1.0,
+    mqtt: Annotated[str | None, typer.Option(
+        help="mqtt://HOST[:PORT]: be the VDA 5050 master control of the vehicles on this "
+             "broker.")] = None,
+    mqtt_username: Annotated[str | None, typer.Option(help="socm's MQTT user.")] = None,
+    mqtt_password_file: Annotated[Path | None, typer.Option(
+        help="A file holding that user's password.")] = None,
+    vda_interface: Annotated[str, typer.Option(help="The topics' interfaceName.")] = "uagv",
+    vda_version: Annotated[VdaVersion, typer.Option(help="VDA 5050's version.")
+                           ] = VdaVersion.v2_0_0,
+    vda_capabilities: Annotated[Path | None, typer.Option(
+        help="Rules that onboard a vehicle no robot is, by its factsheet (YAML or JSON; "
+             "see the README).")] = None,
 ) -> None:
     """Run the fleet service (prints a new database's admin token once)."""
     from ..io import load_model
 
-    load_model(model)  # one clear error for a bad file, before any database is touched
+    served = load_model(model)  # one clear error for a bad file, before any database
     if planner is not None:
         make_planner(planner, live=True, loc=("--planner",))
+    if mqtt is not None:
+        vda = _extra("socm.service.vda.transport")
+        rules = None
+        if vda_capabilities is not None:
+            rules = _extra("socm.service.vda.capabilities").CapabilityRules.load(
+                vda_capabilities, served.scenario_.feature_names)
+        vda.VdaConfig.parse(mqtt, password_file=mqtt_password_file, rules=rules)
     # the options are the settings' fields, by name (a setting with no option: SOCM_*)
     settings = _extra("socm.service.settings").Settings.load(**ctx.params)
     _extra("socm.service.run").serve(settings, say=lambda line: out.print(line))

@@ -48,7 +48,8 @@ class FleetState(Protocol):
 
     def allocation(self, query: Query) -> Allocation: ...
 
-    def kind(self, needs: Mapping[str, float], action: str = "noop") -> int: ...
+    def kind(self, needs: Mapping[str, float], action: str = "noop",
+             refused_by: Iterable[str] = ()) -> int: ...
 
     def dispatched(self, task: TaskState, team: list[str], now: float, reason: str,
                    eta: dict[str, float] | None = None) -> Event: ...
@@ -109,6 +110,10 @@ class LiveView:
         if able is None:
             able = self._able[task.action] = np.array([r.can(task.action)
                                                         for r in self._robots], bool)
+        refused = self._fleet.tasks[task.id].refused_by
+        if refused:  # robots that would not take it are not asked again
+            able = able.copy()
+            able[[self.index[n] for n in refused if n in self.index]] = False
         return able
 
     @cached_property
@@ -228,7 +233,7 @@ class LiveView:
             needs = fleet.allocation(t.query).needs
             action = t.action_type
             views[t.id] = TaskView(t.id, t.number, t.priority, t.policy, t.query, needs,
-                                   fleet.kind(needs, action), task_place[t.id],
+                                   fleet.kind(needs, action, t.refused_by), task_place[t.id],
                                    t.duration or 0.0, t.created, action)
         return views
 

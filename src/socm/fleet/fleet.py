@@ -111,8 +111,9 @@ class Fleet:
         self._live: Allocator | None = None  # the model over the registered robots
         # query -> its allocation on the live model: tasks asking the same share it
         self._allocations: dict[Query, Allocation] = {}
-        # needs and action -> the kind of task the planner sees
-        self._kinds: dict[tuple[tuple[tuple[str, float], ...], str], int] = {}
+        # needs, action and who refused -> the kind of task the planner sees
+        self._kinds: dict[tuple[tuple[tuple[str, float], ...], str, tuple[str, ...]],
+                          int] = {}
         self.generation = 0  # robots, their capabilities or the model changed
         # what the planner is told of since it last decided
         self._changed = False
@@ -326,9 +327,31 @@ class Fleet:
                                 reason=_by(reason or "failed", by))], now)
 
     def cancel(self, task_id: str, now: float, by: str | None = None) -> list[Event]:
+        """End an open task; a vehicle on it stays working until it says it stopped
+        (its transport reports it idle then)."""
         task = self._open(task_id, OPEN, "cancel")
-        return self._run([Event(EventType.TASK_CANCELED, now, task=task.id,
-                                reason=_by("canceled", by))], now)
+        events = [Event(EventType.TASK_CANCELED, now, task=task.id,
+                        reason=_by("canceled", by))]
+        return self._run(events + self._until_stopped(task, now), now)
+
+    def reject(self, task_id: str, robot: str, now: float, reason: str) -> list[Event]:
+        """``robot`` will not take the task it was given (a vehicle that refused its
+        order): the task goes back to the queue, not to be given to it again."""
+        task = self._open(task_id, ("dispatched", "underway"), "be rejected")
+        if robot not in task.assigned_to:
+            raise FleetError(f"robot '{robot}' is not on task '{task_id}'", ("robots", robot))
+        event = Event(EventType.TASK_REQUEUED, now, robot=robot, task=task.id, reason=reason,
+                      data={"refused_by": robot})
+        return self._run([event], now)
+
+    def _until_stopped(self, task: TaskState, now: float) -> list[Event]:
+        """Vehicles on ``task`` that must confirm they stopped: working till then."""
+        return [Event(EventType.ROBOT_REPORTED, now, robot=name,
+                      reason=f"stopping {task.id} (until its vehicle says it stopped)",
+                      data={"status": "working"})
+                for name in task.assigned_to
+                if (robot := self.robots.get(name)) is not None and robot.vda is not None
+                and robot.status not in LOST and robot.status != "working"]
 
     def sweep(self, now: float) -> list[Event]:
         """What time alone changes: robots gone silent go offline (their tasks back to the
@@ -560,11 +583,12 @@ class Fleet:
             a = self._allocations[query] = self.live_model().allocate(query)
         return a
 
-    def kind(self, needs: Mapping[str, float], action: str = "noop") -> int:
-        """The kind of task of ``needs`` and ``action`` (tasks of one kind need the same
-        and do the same), numbered as first seen (afresh once robots or the model
-        change)."""
-        key = (tuple(sorted(needs.items())), action)
+    def kind(self, needs: Mapping[str, float], action: str = "noop",
+             refused_by: Iterable[str] = ()) -> int:
+        """The kind of task of ``needs`` and ``action`` (tasks of one kind need the same,
+        do the same, and no robot refused one and not another), numbered as first seen
+        (afresh once robots or the model change)."""
+        key = (tuple(sorted(needs.items())), action, tuple(sorted(refused_by)))
         return self._kinds.setdefault(key, len(self._kinds))
 
     def by_vda(self, binding: Mapping[str, str]) -> str | None:

@@ -95,6 +95,7 @@ class TaskState:
     missing: list[str] = field(default_factory=list)
     ranking: list[dict[str, Any]] = field(default_factory=list)
     eta: dict[str, float] = field(default_factory=dict)
+    refused_by: list[str] = field(default_factory=list)  # robots that would not take it
     started: float | None = None
     finished: float | None = None
     reason: str = ""
@@ -139,6 +140,8 @@ class TaskState:
                 self.missing = list(data["missing"])
         elif kind == EventType.TASK_REQUEUED:
             self.status, self.assigned_to, self.started, self.eta = "queued", [], None, {}
+            if "refused_by" in data:
+                self.refused_by.append(data["refused_by"])
         else:
             raise ValueError(f"not an event of a task's own: {kind!r}")
         self.reason = event.reason

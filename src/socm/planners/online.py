@@ -34,8 +34,10 @@ class _Kind:
     """One kind of task's minimal teams, as a (teams, types) mask, their sizes, and
     for ``socm`` each team's standing by its members' coverage (0 the best)."""
 
-    def __init__(self, teams: list[tuple[int, ...]], n_types: int, coverage: np.ndarray):
+    def __init__(self, teams: list[tuple[int, ...]], n_types: int, coverage: np.ndarray,
+                 may: np.ndarray):
         self.teams = teams
+        self.may = may  # the robots (rows) that may do the kind's tasks
         self.mask = np.zeros((len(teams), n_types), bool)
         for j, team in enumerate(teams):
             self.mask[j, list(team)] = True
@@ -90,9 +92,11 @@ class _Online:
                 ranking = view.allocation(Query.parse({"requires": need})).ranking
                 by_robot = {r["robot"]: r["coverage"] for r in ranking}
                 coverage = np.array([by_robot[view.names[i]] for i in first])
-            may = view.able(self._sample[kind])[first]  # types that may do what it does
-            teams = [t for t in minimal_teams(need, view.types) if may[list(t)].all()]
-            table = self._kinds[kind] = _Kind(teams, len(view.types), coverage)
+            may = view.able(self._sample[kind])  # robots that may do what it does
+            some = np.zeros(len(view.types), bool)  # types with one that may
+            some[view.type_of[may]] = True
+            teams = [t for t in minimal_teams(need, view.types) if some[list(t)].all()]
+            table = self._kinds[kind] = _Kind(teams, len(view.types), coverage, may)
         return table
 
 
@@ -159,6 +163,10 @@ class _Decision:
                       ) -> tuple[tuple[float, ...], str, list[int]] | None:
         p, view = self.p, self.view
         table = p._kind(view, kind)
+        if not table.may.all():  # (robots of the pool that may not do these tasks)
+            pool = pool[table.may[pool]]
+            has = np.zeros(len(view.types), bool)
+            has[view.type_of[pool]] = True
         usable = table.usable.get(has.tobytes())
         if usable is None:
             ok = ~(table.mask & ~has[None, :]).any(axis=1)

@@ -43,11 +43,12 @@ class RankedPlanner:
         if not free:
             return Plan(actions)
         # tasks asking the same and doing the same share what the fleet says of them
-        asked: dict[tuple[Query, str], _Asked] = {}
+        asked: dict[tuple[Query, str, bytes], _Asked] = {}
         for task in view.queue:
-            key = (task.query, task.action)
+            may = view.able(task)
+            key = (task.query, task.action, may.tobytes())
             if key not in asked:
-                asked[key] = _Asked.of(view, view.allocation(task.query), view.able(task))
+                asked[key] = _Asked.of(view, view.allocation(task.query), may)
             action = asked[key].decide(task, free)
             if action is None:
                 continue

@@ -17,7 +17,9 @@ import logging
 import threading
 import types
 import typing
+from collections.abc import Sequence
 from pathlib import Path
+from typing import Protocol
 
 from fastapi import Depends, FastAPI, Request
 from fastapi.exceptions import RequestValidationError
@@ -31,13 +33,20 @@ from starlette.routing import Match
 from .. import __version__
 from ..core.errors import InputError
 from .errors import from_pydantic
-from .routers import caller, events, model, planner, robots, tasks
+from .routers import caller, events, model, planner, robots, tasks, vda
 from .schemas import ErrorOut
 from .store import FleetStore
 
 __all__ = ["MAX_BODY", "create_app"]
 
 log = logging.getLogger("socm.service")
+
+
+class Transport(Protocol):
+    """A way for robots to reach the fleet besides HTTP, run beside the app until
+    ``stopping`` is set."""
+
+    async def run(self, stopping: asyncio.Event) -> None: ...
 MAX_BODY = 1024 * 1024
 DASHBOARD = Path(__file__).parent / "dashboard"
 # The page loads nothing but its own assets and talks to nothing but this service.
@@ -49,9 +58,12 @@ STATUS = {"not_found": 404, "conflict": 409, "unauthorized": 401, "forbidden": 4
           "too_large": 413, "unavailable": 503, "method_not_allowed": 405}
 
 
-def create_app(store: FleetStore, sweep_every: float | None = None) -> FastAPI:
+def create_app(store: FleetStore, sweep_every: float | None = None,
+               transports: Sequence[Transport] = ()) -> FastAPI:
     """The service over an opened ``store``; a background thread sweeps every
-    ``sweep_every`` seconds (default: a quarter of the heartbeat timeout, at most 1 s)."""
+    ``sweep_every`` seconds (default: a quarter of the heartbeat timeout, at most 1 s);
+    ``transports`` (robots that speak another protocol, e.g. VDA 5050 over MQTT) run as
+    tasks of the app's lifespan."""
     period = sweep_every or min(1.0, store.heartbeat_timeout / 4)
 
     @contextlib.asynccontextmanager
@@ -66,11 +78,15 @@ def create_app(store: FleetStore, sweep_every: float | None = None) -> FastAPI:
         sweeper = threading.Thread(target=_sweep, args=(store, period, done), daemon=True,
                                    name="socm-sweeper")
         sweeper.start()
+        running = [asyncio.create_task(t.run(app.state.stopping)) for t in transports]
         try:
             yield
         finally:
             app.state.stopping.set()
             done.set()
+            for job in running:
+                job.cancel()
+            await asyncio.gather(*running, return_exceptions=True)
             sweeper.join(timeout=5)
 
     app = FastAPI(title="socm fleet service", version=__version__, lifespan=lifespan,
@@ -79,8 +95,9 @@ def create_app(store: FleetStore, sweep_every: float | None = None) -> FastAPI:
                               "with a Self-Organizing Contextual Map.")
     app.state.store = store
     app.state.stopping = asyncio.Event()
+    app.state.transports = list(transports)
     for router in (robots.router, tasks.router, events.router, model.router, planner.router,
-                   caller.router):
+                   vda.router, caller.router):
         app.include_router(router, responses={
             code: {"model": ErrorOut} for code in (401, 403, 404, 409, 413, 422, 503)})
 

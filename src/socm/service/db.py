@@ -5,8 +5,10 @@ the order it was committed (``seq``); a process rebuilds its fleet by
 replaying it. Beside it: ``requests`` (a task's ``request_id``, so a retry
 finds a task the fleet no longer holds in memory), ``heartbeats`` (a robot's
 last report, which needs no event when nothing else changed), ``tokens``
-(hashes only) and ``models`` (the model files served, newest last). The
-engines that reach them are each backend's dialect's
+(hashes only), ``models`` (the model files served, newest last) and
+``transports`` (what a transport's leading process sees, such as the VDA 5050
+vehicles, for any process to answer). The engines that reach them are each
+backend's dialect's
 (:mod:`socm.service.store.dialect`).
 """
 
@@ -16,7 +18,8 @@ import hashlib
 
 import sqlalchemy as sa
 
-__all__ = ["events", "heartbeats", "metadata", "models", "request_key", "requests", "tokens"]
+__all__ = ["events", "heartbeats", "metadata", "models", "request_key", "requests", "tokens",
+           "transports"]
 
 metadata = sa.MetaData()
 
@@ -59,6 +62,13 @@ models = sa.Table(
     sa.Column("sha256", sa.String(64), nullable=False),
     sa.Column("label", sa.Text, nullable=False),
     sa.Column("data", sa.LargeBinary, nullable=False),
+)
+
+transports = sa.Table(
+    "transports", metadata,
+    sa.Column("name", sa.String(40), primary_key=True),
+    sa.Column("updated", sa.Float, nullable=False),
+    sa.Column("data", sa.JSON, nullable=False),
 )
 
 

@@ -17,6 +17,7 @@ from typing import Any
 import uvicorn
 from fastapi import FastAPI
 
+from ..core.errors import InputError
 from .app import create_app
 from .settings import Settings
 from .store import FleetStore
@@ -43,6 +44,28 @@ def open_store(settings: Settings, say: Callable[[str], None] = print) -> FleetS
     return store
 
 
+def transports(settings: Settings, store: FleetStore) -> list[Any]:
+    """The transports ``settings`` ask for (the VDA 5050 session with ``--mqtt``), checked
+    before anything serves: one clear error for a bad URL or rule file."""
+    if settings.mqtt is None:
+        return []
+    from .vda.capabilities import CapabilityRules
+    from .vda.transport import VdaConfig, VdaTransport
+
+    rules = None
+    if settings.vda_capabilities is not None:
+        try:
+            rules = CapabilityRules.load(settings.vda_capabilities,
+                                         store.fleet.feature_names)
+        except InputError as exc:
+            raise exc.located("--vda-capabilities") if not exc.source else exc from None
+    config = VdaConfig.parse(settings.mqtt, username=settings.mqtt_username,
+                             password_file=settings.mqtt_password_file,
+                             interface=settings.vda_interface,
+                             version=settings.vda_version, rules=rules)
+    return [VdaTransport(store, config)]
+
+
 def serve(settings: Settings, say: Callable[[str], None] = print) -> None:
     """Serve as ``settings`` say: in this process, or in ``settings.workers`` worker
     processes that read them from the environment."""
@@ -52,8 +75,12 @@ def serve(settings: Settings, say: Callable[[str], None] = print) -> None:
         f"{store.fleet.planner_name} planner (docs at /docs)")
     options: dict[str, Any] = {"host": host, "port": port, "log_level": "info",
                                "access_log": False, "timeout_graceful_shutdown": 3}
+    running = transports(settings, store)
+    if settings.mqtt is not None:
+        say(f"socm: VDA 5050 {settings.vda_version} vehicles over {settings.mqtt} "
+            f"(interface {settings.vda_interface})")
     if settings.workers == 1:
-        uvicorn.run(create_app(store), **options)
+        uvicorn.run(create_app(store, transports=running), **options)
         store.close()
         return
     store.close()  # each worker opens its own, migrated and seeded: no model file to read
@@ -69,4 +96,6 @@ def serve(settings: Settings, say: Callable[[str], None] = print) -> None:
 def app_from_env() -> FastAPI:
     """The app of a process configured by ``SOCM_*`` variables: a worker of ``socm serve
     --workers N``, or one started by hand."""
-    return create_app(open_store(Settings.load()))
+    settings = Settings.load()
+    store = open_store(settings)
+    return create_app(store, transports=transports(settings, store))

@@ -19,8 +19,8 @@ from ..fleet import Event, RobotState, RobotStatus, TaskState, TaskStatus
 from ..fleet.state import MAX_DURATION
 
 __all__ = ["ErrorOut", "EventOut", "FailIn", "ModelOut", "PlannerIn", "PlannerOut", "RobotIn",
-           "RobotOut", "RobotStateIn", "TaskIn", "TaskOut", "event_out", "robot_out",
-           "task_out"]
+           "RobotOut", "RobotStateIn", "TaskIn", "TaskOut", "VdaOut", "VehicleOut", "event_out",
+           "robot_out", "task_out"]
 
 MAX_FEATURES = 1000
 Name = Annotated[str, Field(min_length=1, max_length=200)]
@@ -207,6 +207,25 @@ def event_out(event: Event) -> dict:
 
 def _millis(t: float | None) -> int | None:
     return None if t is None else int(round(t * 1000))
+
+
+class VehicleOut(BaseModel):
+    """A vehicle on the VDA 5050 network, as the session last saw it."""
+
+    manufacturer: str
+    serialNumber: str  # noqa: N815 (VDA 5050's name)
+    robot: str | None  # the robot it is (None: unbound, no work)
+    connection: str    # ONLINE, OFFLINE, CONNECTIONBROKEN (or UNKNOWN)
+    last_seen: float
+    factsheet: bool    # has it sent one?
+
+
+class VdaOut(BaseModel):
+    session: Literal["live", "lost", "none"]
+    updated: int | None
+    received: int
+    dropped: dict[str, int]  # messages dropped, by why (docs: the README's table)
+    vehicles: list[VehicleOut]
 
 
 class PlannerIn(_In):

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 from pydantic import Field, ValidationError, field_validator
 from pydantic_core import PydanticCustomError
@@ -42,6 +42,15 @@ class Settings(BaseSettings):
                                 "ranked on a new database)")
     speed: float = Field(1.0, gt=0, le=1e6, allow_inf_nan=False,
                          description="robots' speed in m/s, for the planners' travel times")
+    mqtt: str | None = Field(None, description="the MQTT broker of the fleet's VDA 5050 "
+                                               "vehicles: mqtt://HOST[:PORT]")
+    mqtt_username: str | None = Field(None, max_length=200, description="socm's MQTT user")
+    mqtt_password_file: Path | None = Field(None, description="a file holding its password")
+    vda_interface: str = Field("uagv", pattern=r"^[A-Za-z0-9_.:-]{1,100}$",
+                               description="the topics' interfaceName")
+    vda_version: Literal["2.0.0", "2.1.0"] = Field("2.0.0", description="VDA 5050's version")
+    vda_capabilities: Path | None = Field(None, description="rules that onboard a vehicle no "
+                                                            "robot is by its factsheet")
 
     @field_validator("planner")
     @classmethod

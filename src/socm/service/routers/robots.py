@@ -5,7 +5,8 @@ from __future__ import annotations
 from fastapi import APIRouter, Response, status
 
 from ..deps import Caller, Store, respond
-from ..schemas import RobotIn, RobotOut, RobotStateIn, robot_out
+from ..schemas import RobotIn, RobotOut, RobotStateIn, VehicleOut, robot_out
+from . import vda
 
 router = APIRouter(prefix="/robots", tags=["robots"])
 
@@ -14,8 +15,12 @@ def _robot(fleet, name: str, now: float) -> dict:
     return robot_out(fleet.robot(name), now, fleet.heartbeat_timeout)
 
 
-@router.get("", response_model=list[RobotOut])
-async def list_robots(store: Store, who: Caller):
+@router.get("", response_model=list[RobotOut] | list[VehicleOut])
+async def list_robots(store: Store, who: Caller, unbound: bool = False):
+    """The fleet's robots; with ``unbound=true``, the VDA 5050 vehicles seen that no
+    robot is (they get no work until bound: ``POST /robots`` with ``vda``)."""
+    if unbound:
+        return respond(await store.run(lambda: vda.unbound(store, store.clock())))
     robots, seq = await store.run(store.read, lambda fleet, now: ([
         robot_out(r, now, fleet.heartbeat_timeout) for r in fleet.robots.values()], fleet.seq))
     return respond(robots, seq=seq)

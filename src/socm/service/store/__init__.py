@@ -205,6 +205,19 @@ class FleetStore:
                 self.heartbeats.refresh(conn, self.fleet.robots)
             return self.write(command)
 
+    def save_transport(self, name: str, data: dict[str, Any]) -> None:
+        """What the transport ``name``'s leading process sees, for every process."""
+        with self._exclusive, self._lock.transaction() as conn:  # (a write as any other)
+            conn.execute(self.dialect.upsert(db.transports, ["updated", "data"]),
+                         {"name": name, "updated": self.clock(), "data": data})
+
+    def transport(self, name: str) -> tuple[float, dict[str, Any]] | None:
+        """When the transport ``name`` last said what it sees, and what; ``None`` if never."""
+        with self._reading() as conn:
+            row = conn.execute(sa.select(db.transports.c.updated, db.transports.c.data)
+                               .where(db.transports.c.name == name)).first()
+        return None if row is None else (float(row.updated), dict(row.data))
+
     def checkpoint(self) -> None:
         """Copy the database's write-ahead log into its files (SQLite's; PostgreSQL
         does its own). Under the fleet's lock, so no commit lands between the copy and

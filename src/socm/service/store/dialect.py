@@ -3,8 +3,10 @@
 :func:`dialect_for` picks :class:`SQLite` or :class:`PostgreSQL` once, from the
 URL; the rest of the store asks it and never the backend's name. A dialect
 makes the engines, takes the database-wide write lock, builds the upsert,
-holds the driver-level fast paths of the hot path, checkpoints, and says
-where the store's calls run for async code (:class:`Inline`, :class:`OneThread`).
+holds the driver-level fast paths of the hot path, checkpoints, says where the
+store's calls run for async code (:class:`Inline`, :class:`OneThread`), and
+makes the lock one process holds to lead (:class:`Leadership`: a job only one
+process may do at a time, such as holding the fleet's MQTT session).
 """
 
 from __future__ import annotations
@@ -12,7 +14,11 @@ from __future__ import annotations
 import abc
 import asyncio
 import concurrent.futures
+import contextlib
+import fcntl
 import functools
+import os
+import zlib
 from collections.abc import Callable, Sequence
 from typing import Any, TypeVar
 
@@ -22,7 +28,8 @@ from sqlalchemy.dialects import postgresql, sqlite
 from ...core.errors import InputError
 from .. import db
 
-__all__ = ["Dialect", "Inline", "OneThread", "PostgreSQL", "Runner", "SQLite", "dialect_for"]
+__all__ = ["Dialect", "Inline", "Leadership", "OneThread", "PostgreSQL", "Runner", "SQLite",
+           "dialect_for"]
 
 T = TypeVar("T")
 
@@ -80,6 +87,20 @@ class OneThread(Runner):
         self._pool.shutdown(wait=True)
 
 
+class Leadership(abc.ABC):
+    """A lock one process of the fleet holds at a time, for as long as it lives: the
+    others try again, and one of them takes it when the holder dies (its lock goes with
+    its connection or its open file)."""
+
+    @abc.abstractmethod
+    def try_acquire(self) -> bool:
+        """Take the lock if no process holds it; ``True`` once this one holds it."""
+
+    @abc.abstractmethod
+    def release(self) -> None:
+        """Let another process take it."""
+
+
 class Dialect(abc.ABC):
     """A backend: everything the store does differently on it."""
 
@@ -123,6 +144,10 @@ class Dialect(abc.ABC):
     @abc.abstractmethod
     def checkpoint(self, engine: sa.Engine) -> None:
         """Copy what the database logged ahead into its files, without blocking writers."""
+
+    @abc.abstractmethod
+    def leadership(self, job: str) -> Leadership:
+        """The lock of ``job`` (one process of the fleet does it at a time)."""
 
 
 class SQLite(Dialect):
@@ -175,6 +200,10 @@ class SQLite(Dialect):
         with engine.connect() as conn:
             conn.exec_driver_sql("PRAGMA wal_checkpoint(PASSIVE)")
 
+    def leadership(self, job: str) -> Leadership:
+        path = self.url.database or ""
+        return _FileLeadership(f"{path}.{job}.lock" if path not in ("", ":memory:") else "")
+
 
 class PostgreSQL(Dialect):
     """PostgreSQL through psycopg. Any question is a round trip and a write may wait
@@ -215,6 +244,73 @@ class PostgreSQL(Dialect):
 
     def checkpoint(self, engine: sa.Engine) -> None:
         """Nothing to do: the server checkpoints by itself."""
+
+    def leadership(self, job: str) -> Leadership:
+        return _AdvisoryLeadership(self.url, self.LOCK_KEY + 1 + zlib.crc32(job.encode()) % 997)
+
+
+class _FileLeadership(Leadership):
+    """An exclusive ``flock`` on a file beside the database: the processes on one host
+    share a SQLite file, and the kernel drops the lock with the process."""
+
+    def __init__(self, path: str):
+        self.path, self._fd = path, -1
+
+    def try_acquire(self) -> bool:
+        if self._fd >= 0:
+            return True
+        if not self.path:  # a database in memory is this process's alone
+            self._fd = 0
+            return True
+        fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o600)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            os.close(fd)
+            return False
+        self._fd = fd
+        return True
+
+    def release(self) -> None:
+        if self._fd > 0:
+            os.close(self._fd)  # (closing drops the lock)
+        self._fd = -1
+
+
+class _AdvisoryLeadership(Leadership):
+    """A session-level advisory lock on a connection of its own: it lasts while the
+    connection does, and the server drops it when the process dies."""
+
+    def __init__(self, url: sa.URL, key: int):
+        self.url, self.key = url, key
+        self._conn: Any = None
+
+    def try_acquire(self) -> bool:
+        if self._conn is not None:
+            try:
+                self._conn.execute("SELECT 1")
+                return True
+            except Exception:  # noqa: BLE001 (the connection is gone, and the lock with it)
+                self._conn = None
+        import psycopg
+
+        conninfo = self.url.set(drivername="postgresql").render_as_string(hide_password=False)
+        try:
+            conn = psycopg.connect(conninfo, autocommit=True)
+        except psycopg.Error:
+            return False
+        held = conn.execute("SELECT pg_try_advisory_lock(%s)", (self.key,)).fetchone()
+        if held is None or not held[0]:
+            conn.close()
+            return False
+        self._conn = conn
+        return True
+
+    def release(self) -> None:
+        if self._conn is not None:
+            with contextlib.suppress(Exception):
+                self._conn.close()
+        self._conn = None
 
 
 def _driver(conn: sa.Connection) -> Any:
