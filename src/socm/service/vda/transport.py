@@ -31,13 +31,13 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
-import json
 import logging
 import time
 import uuid
 from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 from urllib.parse import urlsplit
@@ -59,6 +59,8 @@ RESEND, SNAPSHOT, MAX_BACKOFF = 5.0, 1.0, 10.0
 #: A vehicle's problems are logged once a minute at most.
 LOG_EVERY = 60.0
 _INBOUND = ("state", "connection", "factsheet")
+_OUTBOUND: dict[str, type[messages.Order] | type[messages.InstantActions]] = {
+    "order": messages.Order, "instantActions": messages.InstantActions}
 
 
 @dataclass(frozen=True)
@@ -81,9 +83,9 @@ class VdaConfig:
         if parts.scheme != "mqtt" or not parts.hostname:
             raise InputError(f"an MQTT broker is mqtt://HOST[:PORT], got {url!r}",
                              ("--mqtt",), code="invalid_input")
-        if version not in messages.VERSIONS:
+        if version not in messages.SUPPORTED_VERSIONS:
             raise InputError(f"VDA 5050 version {version!r}: one of "
-                             f"{', '.join(messages.VERSIONS)}", ("--vda-version",),
+                             f"{', '.join(messages.SUPPORTED_VERSIONS)}", ("--vda-version",),
                              code="invalid_choice")
         password = None
         if password_file is not None:
@@ -216,7 +218,7 @@ class VdaTransport:
             message = messages.parse(kind, payload, version=self.config.version)
         except messages.VdaMessageError as exc:
             return self._drop(exc.code, f"{manufacturer}/{serial}", str(exc))
-        data = messages.as_dict(message)
+        data = message.model_dump(mode="json", by_alias=True, exclude_none=True)
         if (data.get("manufacturer"), data.get("serialNumber")) != (manufacturer, serial):
             return self._drop("wrong_vehicle", f"{manufacturer}/{serial}",
                               "the message names another vehicle than its topic")
@@ -426,13 +428,14 @@ class VdaTransport:
         if self._client is None:
             return  # the broker is away: the state of the vehicle, later, asks again
         header = {"headerId": vehicle.header_out[topic],
-                  "timestamp": messages.timestamp(self.clock()),
+                  "timestamp": messages.format_timestamp(
+                      datetime.fromtimestamp(self.clock(), UTC)),
                   "version": self.config.version, "manufacturer": vehicle.manufacturer,
                   "serialNumber": vehicle.serial}
         vehicle.header_out[topic] += 1
-        payload = json.dumps({**header, **body}, separators=(",", ":"))
+        model = _OUTBOUND[topic].model_validate({**header, **body})
         await self._client.publish(f"{self.config.interface}/v2/{vehicle.key}/{topic}",
-                                   payload, qos=0)
+                                   messages.encode(model, self.config.version), qos=0)
 
     # -- what it sees ---------------------------------------------------------------------
     def _drop(self, code: str, vehicle: str | None, why: str) -> None:

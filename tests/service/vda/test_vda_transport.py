@@ -1,0 +1,237 @@
+"""The VDA 5050 transport on a real store, without a broker: what it makes of each inbound
+message (hostile ones too) and what it publishes (checked against the official schemas
+of the version it speaks)."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+from pathlib import Path
+from typing import Any
+
+import pytest
+from jsonschema import Draft202012Validator, FormatChecker
+from service_helpers import Clock
+
+import socm
+from socm.service import FleetStore
+from socm.service.vda.transport import VdaConfig, VdaTransport
+
+SCHEMAS = Path(__file__).parent / "schemas"
+PAPER = {"Robot #1": ["Infrared", "Camera", "Pan-tilt", "Battery >3h", "Land"],
+         "Robot #2": ["Ultrasonic", "Camera", "Arm", "Mobile", "Land"],
+         "Robot #3": ["Ultrasonic", "Deploy O2", "Fast", "Aquatic"]}
+STAMP = "2026-12-18T10:00:00.000Z"
+
+
+class Broker:
+    """What a transport publishes, and the topics it was published on."""
+
+    def __init__(self):
+        self.sent: list[tuple[str, dict[str, Any]]] = []
+
+    async def publish(self, topic: str, payload: bytes, qos: int = 0) -> None:
+        self.sent.append((topic, json.loads(payload)))
+
+    def of(self, topic_end: str) -> list[dict[str, Any]]:
+        return [body for topic, body in self.sent if topic.endswith(topic_end)]
+
+
+@pytest.fixture(params=["2.0.0", "2.1.0"])
+def vda(request, tmp_path, paper_file):
+    """A store with the paper's robots as three vehicles, and its transport."""
+    clock = Clock()
+    store = FleetStore(f"sqlite:///{tmp_path / 'fleet.db'}", clock=clock)
+    store.open(paper_file.read_bytes())
+
+    def setup(fleet, now):
+        events = []
+        for i, name in enumerate(PAPER):
+            events += fleet.remove_robot(name, now)
+            events += fleet.register_robot(name, PAPER[name], now, status="offline",
+                                           vda={"manufacturer": "acme",
+                                                "serialNumber": f"agv{i + 1}"})
+        return None, events
+
+    store.write(setup)
+    transport = VdaTransport(store, VdaConfig("127.0.0.1", version=request.param), clock=clock)
+    transport._client = Broker()
+    yield transport
+    store.close()
+
+
+def message(kind: str, serial: str, header: int, version: str, **body) -> bytes:
+    return json.dumps({"headerId": header, "timestamp": STAMP, "version": version,
+                       "manufacturer": "acme", "serialNumber": serial, **body}).encode()
+
+
+def state(serial: str, header: int, version: str, **given) -> bytes:
+    body = {"orderId": "", "orderUpdateId": 0, "lastNodeId": "dock", "lastNodeSequenceId": 0,
+            "driving": False, "operatingMode": "AUTOMATIC", "nodeStates": [],
+            "edgeStates": [], "actionStates": [], "errors": [],
+            "batteryState": {"batteryCharge": 90.0, "charging": False},
+            "safetyState": {"eStop": "NONE", "fieldViolation": False},
+            "agvPosition": {"x": 1.0, "y": 2.0, "theta": 0.0, "mapId": "hall",
+                            "positionInitialized": True}, **given}
+    return message("state", serial, header, version, **body)
+
+
+def run(coroutine):
+    return asyncio.run(coroutine)
+
+
+def schema_check(kind: str, version: str, body: dict) -> list[str]:
+    path = SCHEMAS / version / f"{kind}.schema"
+    validator = Draft202012Validator(json.loads(path.read_text()),
+                                     format_checker=FormatChecker())
+    return [e.message for e in validator.iter_errors(body)]
+
+
+def topic(serial: str, kind: str) -> str:
+    return f"uagv/v2/acme/{serial}/{kind}"
+
+
+def test_a_vehicle_does_a_task_end_to_end_in_messages(vda):
+    version, store, broker = vda.config.version, vda.store, vda._client
+    run(vda.handle(topic("agv2", "connection"), message(
+        "connection", "agv2", 0, version, connectionState="ONLINE")))
+    assert [a["actionType"] for a in broker.of("instantActions")[0]["actions"]] == \
+        ["factsheetRequest"]
+    run(vda.handle(topic("agv2", "state"), state("agv2", 0, version)))
+    robot = store.fleet.robots["Robot #2"]
+    assert (robot.status, robot.battery, robot.location) == ("idle", 0.9,
+                                                             {"x": 1.0, "y": 2.0})
+    door = store.write(lambda fleet, now: (lambda t: (t[0], t[1]))(fleet.submit("Door", now)))
+    assert door.assigned_to == ["Robot #2"]
+    for event in store.events_after(0):
+        run(vda.on_event(event))
+    order = broker.of("order")[-1]
+    assert schema_check("order", version, order) == []
+    assert (order["orderId"], order["headerId"], order["version"]) == (door.id, 0, version)
+    assert order["nodes"][0]["nodeId"] == "dock"  # where the vehicle said it last was
+    for instant in broker.of("instantActions"):
+        assert schema_check("instantActions", version, instant) == []
+    action = order["nodes"][-1]["actions"][0]
+    running = {"actionId": action["actionId"], "actionType": "noop", "actionStatus": "RUNNING"}
+    run(vda.handle(topic("agv2", "state"), state("agv2", 1, version, orderId=door.id,
+                                                 actionStates=[running])))
+    assert store.fleet.tasks[door.id].status == "underway"
+    done = {**running, "actionStatus": "FINISHED", "resultDescription": "done"}
+    run(vda.handle(topic("agv2", "state"), state("agv2", 2, version, orderId=door.id,
+                                                 actionStates=[done])))
+    task = store.fleet.tasks[door.id]
+    assert task.status == "completed" and task.reason == "completed by vehicle acme/agv2"
+
+
+def test_a_last_will_takes_the_task_to_another_robot_at_once(vda):
+    version, store = vda.config.version, vda.store
+    for i, serial in enumerate(("agv1", "agv2", "agv3")):
+        run(vda.handle(topic(serial, "state"), state(serial, i, version)))
+    door, _ = store.write(lambda fleet, now: (fleet.submit("Door", now), []))[0], None
+    assert door.assigned_to == ["Robot #2"]
+    run(vda.handle(topic("agv2", "connection"), message(
+        "connection", "agv2", 5, version, connectionState="CONNECTIONBROKEN")))
+    task = store.fleet.tasks[door.id]
+    assert store.fleet.robots["Robot #2"].status == "offline"
+    assert task.status == "dispatched" and task.assigned_to != ["Robot #2"]
+    assert "Robot #2" in next(e["reason"] for e in store.events_after(0)
+                              if e["type"] == "task_requeued")
+
+
+def test_a_cancel_is_a_cancel_order_and_the_vehicle_is_free_once_it_stopped(vda):
+    version, store, broker = vda.config.version, vda.store, vda._client
+    run(vda.handle(topic("agv2", "state"), state("agv2", 0, version)))
+    door = store.write(lambda fleet, now: (fleet.submit("Door", now)[0], []))
+    for event in store.events_after(0):
+        run(vda.on_event(event))
+    seq = store.events_after(0)[-1]["seq"]
+    store.write(lambda fleet, now: (None, fleet.cancel(door.id, now, by="operator")))
+    for event in store.events_after(seq):
+        run(vda.on_event(event))
+    cancel = broker.of("instantActions")[-1]["actions"][0]
+    assert cancel["actionType"] == "cancelOrder"
+    assert schema_check("instantActions", version, broker.of("instantActions")[-1]) == []
+    assert store.fleet.robots["Robot #2"].status == "working"
+    running = {"actionId": cancel["actionId"], "actionType": "cancelOrder",
+               "actionStatus": "RUNNING"}
+    run(vda.handle(topic("agv2", "state"), state("agv2", 1, version, orderId=door.id,
+                                                 actionStates=[running])))
+    assert store.fleet.robots["Robot #2"].status == "working"  # still stopping
+    stopped = {**running, "actionStatus": "FINISHED"}
+    run(vda.handle(topic("agv2", "state"), state("agv2", 2, version, orderId=door.id,
+                                                 actionStates=[stopped])))
+    assert store.fleet.robots["Robot #2"].status == "idle"
+
+
+def test_a_factsheet_s_actions_keep_a_vehicle_off_tasks_it_cannot_do(vda):
+    version, store = vda.config.version, vda.store
+    for i, serial in enumerate(("agv1", "agv2", "agv3")):
+        run(vda.handle(topic(serial, "state"), state(serial, i, version)))
+    factsheet = json.loads((SCHEMAS.parent / "factsheet_example.json").read_text()) \
+        if (SCHEMAS.parent / "factsheet_example.json").exists() else None
+    assert factsheet is None or factsheet  # (an example file is optional)
+    sheet = message("factsheet", "agv2", 0, version, **_factsheet(["pick", "drop"]))
+    run(vda.handle(topic("agv2", "factsheet"), sheet, retained=True))
+    assert store.fleet.robots["Robot #2"].actions == ("pick", "drop")
+    door = store.write(lambda fleet, now: (fleet.submit("Door", now)[0], []))
+    assert door.assigned_to != ["Robot #2"]
+    assert {r["robot"]: r.get("reason") for r in door.ranking}["Robot #2"] == \
+        "does not list action noop"
+
+
+def _factsheet(actions: list[str]) -> dict[str, Any]:
+    return {"typeSpecification": {"seriesName": "virtual", "agvKinematic": "DIFF",
+                                  "agvClass": "CARRIER", "maxLoadMass": 100,
+                                  "localizationTypes": ["NATURAL"],
+                                  "navigationTypes": ["AUTONOMOUS"]},
+            "physicalParameters": {"speedMin": 0.1, "speedMax": 2, "accelerationMax": 1,
+                                   "decelerationMax": 1, "heightMin": 0.5, "heightMax": 1,
+                                   "width": 1, "length": 1},
+            "protocolLimits": {"maxStringLens": {}, "maxArrayLens": {}, "timing": {
+                "minOrderInterval": 1, "minStateInterval": 1}},
+            "protocolFeatures": {"optionalParameters": [], "agvActions": [
+                {"actionType": a, "actionScopes": ["NODE"]} for a in actions]},
+            "agvGeometry": {}, "loadSpecification": {}}
+
+
+@pytest.mark.parametrize(("case", "code"), [
+    ("not json", "malformed_json"),
+    ("a list", "not_an_object"),
+    ("no lastNodeId", "invalid_message"),
+    ("too large", "too_large"),
+    ("another serial", "wrong_vehicle"),
+    ("header back", "header_backwards"),
+    ("wrong version", "wrong_version"),
+    ("unknown topic", "wrong_topic"),
+])
+def test_a_bad_message_is_dropped_and_counted_and_changes_nothing(vda, case, code):
+    version, store = vda.config.version, vda.store
+    run(vda.handle(topic("agv2", "state"), state("agv2", 5, version)))
+    before = (store.fleet.applied, len(store.events_after(0)))
+    good = json.loads(state("agv2", 6, version))
+    payloads = {
+        "not json": b"{nope", "a list": b"[1, 2]",
+        "no lastNodeId": json.dumps({k: v for k, v in good.items()
+                                     if k != "lastNodeId"}).encode(),
+        "too large": json.dumps({**good, "pad": "x" * 300_000}).encode(),
+        "another serial": state("agv1", 6, version),
+        "header back": state("agv2", 4, version, batteryState={"batteryCharge": 10.0,
+                                                               "charging": False}),
+        "wrong version": json.dumps({**good, "version": "1.1.0"}).encode(),
+        "unknown topic": state("agv2", 6, version)}
+    where = "uagv/v2/acme/agv2/whatever" if case == "unknown topic" else topic("agv2", "state")
+    run(vda.handle(where, payloads[case]))
+    assert vda.dropped == {code: 1}
+    assert (store.fleet.applied, len(store.events_after(0))) == before
+    assert store.fleet.robots["Robot #2"].battery == 0.9
+
+
+def test_an_unknown_vehicle_is_listed_unbound_and_gets_no_work(vda):
+    version, store = vda.config.version, vda.store
+    run(vda.handle("uagv/v2/other/x9/state", message(
+        "state", "x9", 0, version, **json.loads(state("x9", 0, version)) | {
+            "manufacturer": "other"})))
+    seen = vda.snapshot()["vehicles"]
+    assert [(v["manufacturer"], v["serialNumber"], v["robot"]) for v in seen] == [
+        ("other", "x9", None)]
+    assert "other x9" not in store.fleet.robots and vda.dropped == {"unknown_vehicle": 1}
