@@ -228,7 +228,7 @@ def _robot(data: object, loc: Loc) -> Robot:
     if not isinstance(data, dict):
         raise ScenarioError(f"a robot must be a mapping with name and capabilities, got "
                             f"{describe_value(data)}", loc, code="wrong_type")
-    extra = [k for k in data if k not in ("name", "capabilities")]
+    extra = [k for k in data if k not in ("name", "capabilities", "vda")]
     if extra:
         raise ScenarioError("unknown field", loc + (extra[0],), code="unknown_field")
     if "name" not in data:
@@ -239,7 +239,15 @@ def _robot(data: object, loc: Loc) -> Robot:
                                        loc=loc + ("capabilities",))
     except InputError as exc:
         raise ScenarioError(exc.message, exc.loc, code=exc.code) from None
-    return Robot.model_construct(name=name, capabilities=capabilities)
+    vda = data.get("vda")
+    if vda is not None and not isinstance(vda, VdaBinding):
+        try:
+            vda = VdaBinding.model_validate(vda)
+        except ValidationError as exc:
+            problem = first_problem(exc)
+            raise ScenarioError(problem.message, loc + ("vda", *problem.loc),
+                                code=problem.code) from None
+    return Robot.model_construct(name=name, capabilities=capabilities, vda=vda)
 
 
 _CODES = {"missing": "missing_field", "extra_forbidden": "unknown_field",

@@ -45,6 +45,9 @@ def test_a_task_is_an_order_of_one_node_or_two_and_an_edge():
     assert here == {"orderId": "task-3", "orderUpdateId": 0, "edges": [], "nodes": [
         {"nodeId": "n1", "sequenceId": 0, "released": True, "actions": [
             {"actionType": "noop", "actionId": "task-3-a0", "blockingType": "HARD"}]}]}
+    fresh = mapping.order("task-3", None, "", None, "hall", {"x": 1.0, "y": 2.0})["nodes"][0]
+    assert (fresh["nodeId"], fresh["nodePosition"]) == ("task-3-start",
+                                                        {"x": 1.0, "y": 2.0, "mapId": "hall"})
     action = {"actionType": "pick", "blockingType": "SOFT",
               "actionParameters": [{"key": "load", "value": "box"}]}
     there = mapping.order("task-4", action, "n1", {"x": 3.0, "y": 4.0}, "hall")
@@ -83,11 +86,20 @@ def test_a_task_is_an_order_of_one_node_or_two_and_an_edge():
                   "errorReferences": [{"referenceKey": "orderId",
                                        "referenceValue": "task-4"}]}]},
      "rejected", "orderError: unknown action"),
+    ({"errors": [{"errorType": "validationError", "errorLevel": "WARNING",
+                  "errorDescription": "bad node",
+                  "errorReferences": [{"referenceKey": "headerId", "referenceValue": "7"},
+                                      {"referenceKey": "topic", "referenceValue": "order"}]}]},
+     "rejected", "validationError: bad node"),
+    ({"errors": [{"errorType": "validationError", "errorLevel": "WARNING",
+                  "errorReferences": [{"referenceKey": "headerId", "referenceValue": "6"},
+                                      {"referenceKey": "topic", "referenceValue": "order"}]}]},
+     None, ""),
     ({"actionStates": [{"actionId": "task-4-cancel0", "actionStatus": "FINISHED"}]},
      "canceled", ""),
 ])
 def test_an_order_s_progress_is_the_task_s(given, kind, why):
-    step = mapping.progress(state(**given), "task-4")
+    step = mapping.progress(state(**given), "task-4", sent_as=7)
     assert (step.kind, step.why) == (kind, why)
 
 

@@ -667,6 +667,8 @@ def test_every_violation_of_the_schema_is_refused(example, version):
     table = mutations(schema(kind, version), schema(kind, version), message)
     wrong = []
     for path, what, new in table:
+        if kind == "state" and version == "2.0.0" and new is _GONE and path[-1] in TOLERATED:
+            continue  # (read as 2.1.0 reads them: below)
         sent = _mutated(message, path, new)
         if not schema_errors(kind, version, sent):
             wrong.append(f"{_where(path)} ({what}): the schema accepts it")
@@ -682,10 +684,22 @@ def test_every_violation_of_the_schema_is_refused(example, version):
     assert len(table) > {"full state": 300, "factsheet": 300}.get(example, 10)
 
 
+#: What 2.0.0's state schema requires and is read as 2.1.0 reads it (optional): a vehicle
+#: echoes its order's node positions and control points, where they are optional.
+TOLERATED = {"theta", "weight"}
+
+
+@pytest.mark.parametrize("path", [("nodeStates", 0, "nodePosition", "theta"),
+                                  ("edgeStates", 0, "trajectory", "controlPoints", 0,
+                                   "weight")])
+def test_a_2_0_0_state_may_leave_out_what_its_order_did(path):
+    sent = _mutated(INBOUND["full state"][1]("2.0.0"), path, _GONE)
+    assert schema_errors("state", "2.0.0", sent) != []  # the schema would refuse it
+    parse("state", _bytes(sent), version="2.0.0")  # read, as vda-5050-lib's states are
+
+
 # a few of the table's rows by hand, and the version's differences
 @pytest.mark.parametrize(("kind", "version", "path", "new"), [
-    ("state", "2.0.0", ("nodeStates", 0, "nodePosition", "theta"), _GONE),
-    ("state", "2.0.0", ("edgeStates", 0, "trajectory", "controlPoints", 0, "weight"), _GONE),
     ("state", "2.0.0", ("batteryState", "batteryHealth"), 95.5),
     ("state", "2.0.0", ("batteryState", "reach"), 1.5),
     ("state", "2.1.0", ("batteryState", "batteryHealth"), 101),

@@ -80,6 +80,11 @@ def run(coroutine):
     return asyncio.run(coroutine)
 
 
+def submit(store, query, **kw):
+    """A task submitted and committed, as ``POST /tasks`` does."""
+    return store.write(lambda fleet, now: fleet.submit(query, now, **kw))
+
+
 def schema_check(kind: str, version: str, body: dict) -> list[str]:
     path = SCHEMAS / version / f"{kind}.schema"
     validator = Draft202012Validator(json.loads(path.read_text()),
@@ -101,7 +106,7 @@ def test_a_vehicle_does_a_task_end_to_end_in_messages(vda):
     robot = store.fleet.robots["Robot #2"]
     assert (robot.status, robot.battery, robot.location) == ("idle", 0.9,
                                                              {"x": 1.0, "y": 2.0})
-    door = store.write(lambda fleet, now: (lambda t: (t[0], t[1]))(fleet.submit("Door", now)))
+    door = submit(store, "Door")
     assert door.assigned_to == ["Robot #2"]
     for event in store.events_after(0):
         run(vda.on_event(event))
@@ -127,7 +132,7 @@ def test_a_last_will_takes_the_task_to_another_robot_at_once(vda):
     version, store = vda.config.version, vda.store
     for i, serial in enumerate(("agv1", "agv2", "agv3")):
         run(vda.handle(topic(serial, "state"), state(serial, i, version)))
-    door, _ = store.write(lambda fleet, now: (fleet.submit("Door", now), []))[0], None
+    door = submit(store, "Door")
     assert door.assigned_to == ["Robot #2"]
     run(vda.handle(topic("agv2", "connection"), message(
         "connection", "agv2", 5, version, connectionState="CONNECTIONBROKEN")))
@@ -141,7 +146,7 @@ def test_a_last_will_takes_the_task_to_another_robot_at_once(vda):
 def test_a_cancel_is_a_cancel_order_and_the_vehicle_is_free_once_it_stopped(vda):
     version, store, broker = vda.config.version, vda.store, vda._client
     run(vda.handle(topic("agv2", "state"), state("agv2", 0, version)))
-    door = store.write(lambda fleet, now: (fleet.submit("Door", now)[0], []))
+    door = submit(store, "Door")
     for event in store.events_after(0):
         run(vda.on_event(event))
     seq = store.events_after(0)[-1]["seq"]
@@ -167,13 +172,10 @@ def test_a_factsheet_s_actions_keep_a_vehicle_off_tasks_it_cannot_do(vda):
     version, store = vda.config.version, vda.store
     for i, serial in enumerate(("agv1", "agv2", "agv3")):
         run(vda.handle(topic(serial, "state"), state(serial, i, version)))
-    factsheet = json.loads((SCHEMAS.parent / "factsheet_example.json").read_text()) \
-        if (SCHEMAS.parent / "factsheet_example.json").exists() else None
-    assert factsheet is None or factsheet  # (an example file is optional)
     sheet = message("factsheet", "agv2", 0, version, **_factsheet(["pick", "drop"]))
     run(vda.handle(topic("agv2", "factsheet"), sheet, retained=True))
     assert store.fleet.robots["Robot #2"].actions == ("pick", "drop")
-    door = store.write(lambda fleet, now: (fleet.submit("Door", now)[0], []))
+    door = submit(store, "Door")
     assert door.assigned_to != ["Robot #2"]
     assert {r["robot"]: r.get("reason") for r in door.ranking}["Robot #2"] == \
         "does not list action noop"
@@ -228,9 +230,8 @@ def test_a_bad_message_is_dropped_and_counted_and_changes_nothing(vda, case, cod
 
 def test_an_unknown_vehicle_is_listed_unbound_and_gets_no_work(vda):
     version, store = vda.config.version, vda.store
-    run(vda.handle("uagv/v2/other/x9/state", message(
-        "state", "x9", 0, version, **json.loads(state("x9", 0, version)) | {
-            "manufacturer": "other"})))
+    payload = json.dumps({**json.loads(state("x9", 0, version)), "manufacturer": "other"})
+    run(vda.handle("uagv/v2/other/x9/state", payload.encode()))
     seen = vda.snapshot()["vehicles"]
     assert [(v["manufacturer"], v["serialNumber"], v["robot"]) for v in seen] == [
         ("other", "x9", None)]

@@ -9,14 +9,16 @@ come here).
   control), ``charging`` while it charges, else ``idle`` (a robot holding a task is
   working whatever it reports: the fleet knows it holds one).
 - A **task** given to a vehicle is an order (:func:`order`): ``orderId`` the task's
-  id, ``orderUpdateId`` 0; one released node at the vehicle's ``lastNodeId`` with
-  the task's action, or, when the task has a location, that node, one released
-  edge and a second node at the location carrying the action. A team's members get
-  an order each, naming the task.
+  id, ``orderUpdateId`` 0; one released node where the vehicle is (its
+  ``lastNodeId``, or a node of the task's own there when it has none; at its
+  position, on its map) with the task's action, or, when the task has a
+  location, that node, one released edge and a second node at the location
+  carrying the action. A team's members get an order each, naming the task.
 - The order's **progress** is the task's (:func:`progress`): the action RUNNING ->
   started, FINISHED -> completed, FAILED -> failed with the vehicle's
-  ``resultDescription``; an ``orderError``, ``orderUpdateError`` or
-  ``validationError`` naming the order, or any error naming it, -> rejected.
+  ``resultDescription``; an error naming the order (its ``orderId``, or the
+  ``headerId`` it was sent with on the ``order`` topic: how vehicles report a
+  rejection, VDA 5050 6.6.4 and 8.1) -> rejected.
 """
 
 from __future__ import annotations
@@ -25,11 +27,9 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
-__all__ = ["REJECTIONS", "Progress", "StateReport", "cancel_order", "factsheet_request",
-           "order", "progress", "state_report"]
+__all__ = ["Progress", "StateReport", "cancel_order", "factsheet_request", "order",
+           "progress", "state_report"]
 
-#: The errors a vehicle reports when it will not take an order (VDA 5050 6.6.4).
-REJECTIONS = frozenset({"validationError", "orderError", "orderUpdateError"})
 _AVAILABLE = frozenset({"AUTOMATIC", "SEMIAUTOMATIC"})
 #: The map socm's own nodes are on when neither the task nor the vehicle says one.
 DEFAULT_MAP = "socm"
@@ -80,11 +80,15 @@ def _action(task_id: str, action: Mapping[str, Any] | None, n: int = 0) -> dict[
 
 
 def order(task_id: str, action: Mapping[str, Any] | None, last_node: str,
-          location: Mapping[str, float] | None = None, map_id: str | None = None
-          ) -> dict[str, Any]:
+          location: Mapping[str, float] | None = None, map_id: str | None = None,
+          here: Mapping[str, float] | None = None) -> dict[str, Any]:
     """The order (without its header) that gives the task ``task_id`` to a vehicle whose
-    last node is ``last_node``."""
-    start = {"nodeId": last_node, "sequenceId": 0, "released": True, "actions": []}
+    last node is ``last_node`` (``""``: none yet) and which stands at ``here``."""
+    start: dict[str, Any] = {"nodeId": last_node or f"{task_id}-start", "sequenceId": 0,
+                             "released": True, "actions": []}
+    if here is not None:
+        start["nodePosition"] = {"x": float(here["x"]), "y": float(here["y"]),
+                                 "mapId": map_id or DEFAULT_MAP}
     if location is None:
         start["actions"] = [_action(task_id, action)]
         return {"orderId": task_id, "orderUpdateId": 0, "nodes": [start], "edges": []}
@@ -93,7 +97,7 @@ def order(task_id: str, action: Mapping[str, Any] | None, last_node: str,
                              "mapId": map_id or DEFAULT_MAP},
             "actions": [_action(task_id, action)]}
     edge = {"edgeId": f"{task_id}-edge", "sequenceId": 1, "released": True,
-            "startNodeId": last_node, "endNodeId": goal["nodeId"], "actions": []}
+            "startNodeId": start["nodeId"], "endNodeId": goal["nodeId"], "actions": []}
     return {"orderId": task_id, "orderUpdateId": 0, "nodes": [start, goal], "edges": [edge]}
 
 
@@ -121,14 +125,16 @@ class Progress:
     actions: dict[str, str] = field(default_factory=dict)  # actionId -> its status
 
 
-def progress(state: Mapping[str, Any], task_id: str) -> Progress:
-    """How the vehicle's order of ``task_id`` stands."""
+def progress(state: Mapping[str, Any], task_id: str, sent_as: int | None = None
+             ) -> Progress:
+    """How the vehicle's order of ``task_id`` stands (``sent_as``: the headerId it was
+    sent with)."""
     for error in state.get("errors", []):
         refs = {r.get("referenceKey"): r.get("referenceValue")
                 for r in error.get("errorReferences", []) or []}
-        if refs.get("orderId") == task_id or (
-                error.get("errorType") in REJECTIONS and state.get("orderId") != task_id
-                and not refs):
+        by_header = (sent_as is not None and refs.get("headerId") == str(sent_as)
+                     and refs.get("topic", "order") == "order")
+        if state.get("orderId") != task_id and (refs.get("orderId") == task_id or by_header):
             return Progress("rejected", f"{error.get('errorType', 'error')}: "
                                         f"{error.get('errorDescription', '')}".rstrip(": "))
     statuses = {a.get("actionId"): a for a in state.get("actionStates", [])}

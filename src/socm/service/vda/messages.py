@@ -28,6 +28,9 @@ the JSON schemas and this document, the variant in this document applies"). In b
   ``nodePosition`` has ``allowedDeviationXy`` for the text's ``allowedDeviationXY``.
   A 2.0.0 message is written with both names (the schema allows more fields, so it
   validates, and an AGV built from either reads it), and read with either.
+* Vehicles built on VDA 5050 1.x habits (npm's vda-5050-lib 1.4.0 among them) read a
+  2.0.0 ``instantActions``'s list as ``instantActions``, its 1.1 name, where 2.0.0
+  says ``actions``: a 2.0.0 message carries the list under both.
 * 2.0.0's ``factsheet.json`` puts its definitions beside ``properties`` instead of in
   it, so a validator checks only the names it requires; its definitions are applied
   (read with its typos: ``maxWeigth`` as ``maxWeight``, ``PHYSICAL_LINDE_GUIDED`` as
@@ -477,7 +480,8 @@ class Order(_OutboundHeader):
 
 class InstantActions(_OutboundHeader):
     """``instantActions``: actions to start at once. 2.0.0's schema names an action's
-    type ``actionName`` (its text ``actionType``): a 2.0.0 message has both."""
+    type ``actionName`` (its text ``actionType``), and vehicles of 1.x habits read the
+    list as ``instantActions``: a 2.0.0 message has both of each."""
 
     TOPIC: ClassVar[str] = "instantActions"
 
@@ -486,10 +490,14 @@ class InstantActions(_OutboundHeader):
     def _to_2_0(self, data: dict[str, Any]) -> dict[str, Any]:
         for item in data.get("actions", []):
             item["actionName"] = item["actionType"]
+        data["instantActions"] = data.get("actions", [])
         return data
 
     @classmethod
     def _from_2_0(cls, data: dict[str, Any]) -> dict[str, Any]:
+        if "actions" not in data and "instantActions" in data:
+            data["actions"] = data["instantActions"]
+        data.pop("instantActions", None)
         actions = data.get("actions")
         if isinstance(actions, list):
             data["actions"] = [_same_or_renamed(dict(item), "actionName", "actionType")
@@ -508,9 +516,11 @@ class AgvMap(_Inbound):
 
 
 class NodeStatePosition(_Inbound):
-    """A node's position in a state: 2.0.0 requires ``theta``, 2.1.0 does not."""
-
-    _REQUIRED_2_0 = frozenset({"theta"})
+    """A node's position in a state. 2.0.0's schema requires ``theta`` and 2.1.0's does
+    not; read as 2.1.0 reads it: a vehicle echoes its order's node positions, where
+    ``theta`` is optional, so a 2.0.0 vehicle leaves it out (npm's vda-5050-lib does),
+    and refusing the whole state for it would drop its battery, position and action
+    states. socm does not read it."""
 
     x: float
     y: float
@@ -527,9 +537,9 @@ class NodeState(_Inbound):
 
 
 class ReportedControlPoint(_Inbound):
-    """A control point in a state: 2.0.0 requires ``weight``, 2.1.0 does not."""
-
-    _REQUIRED_2_0 = frozenset({"weight"})
+    """A control point in a state: 2.0.0's schema requires ``weight``, 2.1.0's does not;
+    read as 2.1.0 reads it, for the same reason as :class:`NodeStatePosition`'s
+    ``theta`` (an order's control points may leave it out)."""
 
     x: float
     y: float

@@ -108,10 +108,11 @@ class _Vehicle:
     connection: str = "UNKNOWN"
     last_state: dict[str, Any] | None = None
     factsheet: dict[str, Any] | None = None
-    asked_factsheet: bool = False
+    asked_factsheet: float = -RESEND  # when (instant actions sent before it listens are lost)
     header_in: dict[str, int] = field(default_factory=dict)
     header_out: Counter[str] = field(default_factory=Counter)
     sent: dict[str, float] = field(default_factory=dict)   # task -> when its order went
+    sent_as: dict[str, int] = field(default_factory=dict)  # task -> its order's headerId
     done: set[str] = field(default_factory=set)            # tasks it reported ended
     canceling: set[str] = field(default_factory=set)
     last_seen: float = 0.0
@@ -202,9 +203,16 @@ class VdaTransport:
                 await self.on_event(event)
 
     async def _periodic(self, stopping: asyncio.Event) -> None:
+        """Once a second: what the leader sees, written down; and the factsheets asked
+        for and not come (a request sent before a vehicle listens is lost)."""
         while not stopping.is_set():
             await _wait(stopping, SNAPSHOT)
             await self.store.run(self.store.save_transport, "vda", self.snapshot())
+            for vehicle in list(self.vehicles.values()):
+                if vehicle.robot is not None and vehicle.connection == "ONLINE" \
+                        and vehicle.factsheet is None \
+                        and self.clock() - vehicle.asked_factsheet > RESEND:
+                    await self._ask_factsheet(vehicle)
 
     # -- inbound --------------------------------------------------------------------------
     async def handle(self, topic: str, payload: bytes, retained: bool = False) -> None:
@@ -225,8 +233,11 @@ class VdaTransport:
         vehicle = self._vehicle(manufacturer, serial)
         header = int(data.get("headerId", 0))
         seen = vehicle.header_in.get(kind)
-        reconnected = kind == "connection" and data.get("connectionState") == "ONLINE"
-        if seen is not None and header <= seen and not reconnected and not retained:
+        said = data.get("connectionState") if kind == "connection" else None
+        reconnected = said == "ONLINE"
+        # a last will is written when the vehicle connects: its headerId is older
+        will = said == "CONNECTIONBROKEN"
+        if seen is not None and header <= seen and not (reconnected or will or retained):
             return self._drop("header_backwards", vehicle.key,
                               f"{kind} headerId {header} after {seen}")
         if reconnected:
@@ -293,10 +304,10 @@ class VdaTransport:
         if vehicle.connection in ("UNKNOWN", "OFFLINE", "CONNECTIONBROKEN"):
             vehicle.connection = "ONLINE"  # (a state is the vehicle being there)
         robot = await self._robot(vehicle)
-        if robot is None:
-            return
-        if vehicle.factsheet is None and not vehicle.asked_factsheet:
-            await self._ask_factsheet(vehicle)
+        if robot is None:  # listed (unbound), and its state changes nothing
+            return self._drop("unknown_vehicle", vehicle.key, "no robot is this vehicle")
+        if vehicle.factsheet is None and self.clock() - vehicle.asked_factsheet > RESEND:
+            await self._ask_factsheet(vehicle)  # (again, if the first went unanswered)
         report = mapping.state_report(data)
         task_id = await self.store.run(self.store.read,
                                        lambda fleet, now: fleet.robots[robot].task)
@@ -314,7 +325,7 @@ class VdaTransport:
 
     async def _progress(self, vehicle: _Vehicle, robot: str, task_id: str,
                         state: dict[str, Any]) -> None:
-        step = mapping.progress(state, task_id)
+        step = mapping.progress(state, task_id, vehicle.sent_as.get(task_id))
         name = f"vehicle {vehicle.key}"
 
         def command(fleet: Fleet, now: float) -> tuple[None, list[Any]]:
@@ -405,9 +416,12 @@ class VdaTransport:
         action, location = found
         state = vehicle.last_state or {}
         report = mapping.state_report(state) if state else None
-        body = mapping.order(task_id, action, report.last_node if report else "",
-                             location, report.map_id if report else None)
+        position = state.get("agvPosition")
+        body = mapping.order(task_id, action, report.last_node if report else "", location,
+                             report.map_id if report else None,
+                             position if position and "x" in position else None)
         vehicle.sent[task_id] = self.clock()
+        vehicle.sent_as[task_id] = vehicle.header_out["order"]
         await self._publish(vehicle, "order", body)
 
     async def _cancel(self, vehicle: _Vehicle, task_id: str) -> None:
@@ -419,7 +433,7 @@ class VdaTransport:
     async def _ask_factsheet(self, vehicle: _Vehicle) -> None:
         if vehicle.factsheet is not None:
             return  # (a retained one came with the subscription)
-        vehicle.asked_factsheet = True
+        vehicle.asked_factsheet = self.clock()
         self._factsheets += 1
         await self._publish(vehicle, "instantActions",
                             mapping.factsheet_request(self._factsheets))
