@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import pytest
+from service_helpers import Postgres
 
 import socm
 
@@ -33,3 +35,17 @@ def paper_file(paper, tmp_path_factory) -> Path:
     path = tmp_path_factory.mktemp("paper") / "paper.npz"
     paper.save(path)
     return path
+
+
+@pytest.fixture(scope="session")
+def postgres():
+    """``(cluster, url)``: a throw-away PostgreSQL cluster for the session and the URL of
+    its database ``fleet``; ``cluster.database(name)`` makes another."""
+    pg = Postgres()
+    if pg.bin is None:
+        if os.environ.get("CI") or os.environ.get("SOCM_CI"):
+            pytest.fail("PostgreSQL is not installed; .ci/run installs it")
+        pytest.skip("PostgreSQL is not installed (CI installs it)")
+    url = pg.start()
+    yield pg, url
+    pg.stop()

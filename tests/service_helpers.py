@@ -118,12 +118,16 @@ class Postgres:
         self._run(str(self.bin / "pg_ctl"), "-D", str(data), "-w", "-l",
                   str(self.dir / "log"), "-o", f"-p {self.port} -k {self.dir} "
                   "-c listen_addresses=127.0.0.1 -c max_connections=200", "start")
+        return self.database("fleet")
+
+    def database(self, name: str) -> str:
+        """Create the database ``name`` (empty) and return its URL."""
         import psycopg
 
         with psycopg.connect(f"host=127.0.0.1 port={self.port} user=socm dbname=postgres",
                              autocommit=True) as conn:
-            conn.execute("CREATE DATABASE fleet")
-        return self.url("fleet")
+            conn.execute(f'CREATE DATABASE "{name}"')
+        return self.url(name)
 
     def url(self, db: str) -> str:
         return f"postgresql+psycopg://socm@127.0.0.1:{self.port}/{db}"

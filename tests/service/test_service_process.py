@@ -5,7 +5,6 @@ PostgreSQL database never dispatch a robot twice; the fleet commands over HTTP."
 from __future__ import annotations
 
 import json
-import os
 import random
 import signal
 import subprocess
@@ -16,7 +15,7 @@ import time
 import httpx
 import pytest
 from cli_helpers import run
-from service_helpers import PAPER_ROBOTS, Clock, Postgres, Server, check_no_double_dispatch
+from service_helpers import PAPER_ROBOTS, Clock, Server, check_no_double_dispatch
 
 from socm.client import FleetClient
 
@@ -219,18 +218,6 @@ def test_the_fleet_commands_over_a_running_service(tmp_path, paper_file, monkeyp
 
 
 # -- PostgreSQL: several processes on one database -----------------------------------------
-@pytest.fixture(scope="module")
-def postgres():
-    pg = Postgres()
-    if pg.bin is None:
-        if os.environ.get("CI") or os.environ.get("SOCM_CI"):
-            pytest.fail("PostgreSQL is not installed; .ci/run installs it")
-        pytest.skip("PostgreSQL is not installed (CI installs it)")
-    url = pg.start()
-    yield pg, url
-    pg.stop()
-
-
 @pytest.mark.postgres
 def test_two_processes_on_postgresql_never_dispatch_a_robot_twice(tmp_path, paper_file,
                                                                   postgres):
@@ -259,12 +246,7 @@ def test_two_processes_on_postgresql_never_dispatch_a_robot_twice(tmp_path, pape
 @pytest.mark.postgres
 def test_serve_with_two_workers_on_postgresql(tmp_path, paper_file, postgres):
     pg, _ = postgres
-    import psycopg
-
-    with psycopg.connect(f"host=127.0.0.1 port={pg.port} user=socm dbname=postgres",
-                         autocommit=True) as conn:
-        conn.execute("CREATE DATABASE workers")
-    server = Server(paper_file, pg.url("workers"), tmp_path, "--workers", "2",
+    server = Server(paper_file, pg.database("workers"), tmp_path, "--workers", "2",
                     "--planner", "socm").start()
     try:
         for _ in range(6):  # whichever worker answers runs the planner asked for
@@ -298,13 +280,8 @@ def test_any_request_id_finds_its_task_late_on_postgresql(paper_file, postgres, 
     from socm.service import FleetStore, create_app
 
     pg, _ = postgres
-    import psycopg
-
-    with psycopg.connect(f"host=127.0.0.1 port={pg.port} user=socm dbname=postgres",
-                         autocommit=True) as conn:
-        conn.execute("CREATE DATABASE requests")
     monkeypatch.setattr("socm.service.store.KEEP_FINISHED", 1)
-    store = FleetStore(pg.url("requests"), clock=Clock())
+    store = FleetStore(pg.database("requests"), clock=Clock())
     admin = {"Authorization": f"Bearer {store.open(paper_file.read_bytes())}"}
     ids = ["a\x00b", "\u00e9" * 200, "r-1"]
     try:

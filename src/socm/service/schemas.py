@@ -222,6 +222,7 @@ class VehicleOut(BaseModel):
 
 class VdaOut(BaseModel):
     session: Literal["live", "lost", "none"]
+    leader: str | None  # HOST:PID of the process that holds the session
     updated: int | None
     received: int
     dropped: dict[str, int]  # messages dropped, by why (docs: the README's table)

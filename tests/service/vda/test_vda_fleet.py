@@ -206,3 +206,43 @@ def _events(http):
             return out
         out += batch
         after = out[-1]["seq"]
+
+
+@pytest.mark.postgres
+def test_one_process_of_several_holds_the_session_and_another_takes_over_when_it_dies(
+        model_file, tmp_path, mosquitto, start_agvs, agv, postgres):
+    pg, _ = postgres
+    url = pg.database("vda_failover")
+    args = ("--mqtt", mosquitto.url, "--heartbeat-timeout", "60")
+    servers = [Server(model_file, url, tmp_path, *args).start() for _ in range(2)]
+    pids = {f"{s.proc.pid}": s for s in servers}
+    token = servers[0].token  # the first made the database and its admin token
+    http = [httpx.Client(base_url=s.url, timeout=10,
+                         headers={"Authorization": f"Bearer {token}"}) for s in servers]
+    try:
+        vehicles(start_agvs, agv)
+        until("the vehicles reported", lambda: robots_idle(http[1], PAPER), http=http[1])
+        # both processes answer /vda alike; exactly one of them leads
+        seen = [h.get("/vda").json() for h in http]
+        assert {s["session"] for s in seen} == {"live"} and seen[0]["leader"] == \
+            seen[1]["leader"]
+        leader = pids[seen[0]["leader"].rpartition(":")[2]]
+        other = http[1 - servers.index(leader)]
+        first = other.post("/tasks", json={"task": "PU"}).json()  # through the follower
+        until("PU completed", lambda: task(other, first["booking"]["id"])["status"]
+              == "completed")
+        leader.kill()  # SIGKILL: its PostgreSQL session (and advisory lock) goes with it
+        until("the other process leads", lambda: (
+            v := other.get("/vda").json())["leader"] not in (None, seen[0]["leader"])
+            and v["session"] == "live", timeout=20)
+        after = other.post("/tasks", json={"task": "Door"}).json()
+        done = until("Door completed under the new leader", lambda: (
+            t := task(other, after["booking"]["id"]))["status"] == "completed" and t)
+        assert done["reason"].startswith("completed by vehicle socm/")
+        mine = {e["seq"] for e in _events(other) if e["type"] == "task_dispatched"}
+        assert len(mine) == 2  # each task dispatched once, none twice across the handover
+    finally:
+        for h in http:
+            h.close()
+        for s in servers:
+            s.kill()

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -13,9 +14,9 @@ import pytest
 from jsonschema import Draft202012Validator, FormatChecker
 from service_helpers import Clock
 
-import socm
 from socm.service import FleetStore
-from socm.service.vda.transport import VdaConfig, VdaTransport
+from socm.service.vda.capabilities import CapabilityRules
+from socm.service.vda.transport import DROPS, VdaConfig, VdaTransport
 
 SCHEMAS = Path(__file__).parent / "schemas"
 PAPER = {"Robot #1": ["Infrared", "Camera", "Pan-tilt", "Battery >3h", "Land"],
@@ -128,6 +129,29 @@ def test_a_vehicle_does_a_task_end_to_end_in_messages(vda):
     assert task.status == "completed" and task.reason == "completed by vehicle acme/agv2"
 
 
+def test_a_team_gets_one_order_per_member_and_is_done_when_all_finished(vda):
+    version, store, broker = vda.config.version, vda.store, vda._client
+    for i, serial in enumerate(("agv1", "agv2", "agv3")):
+        run(vda.handle(topic(serial, "state"), state(serial, i, version)))
+    team = submit(store, {"requires": ["Arm", "Aquatic"]}, policy="coalition")
+    assert sorted(team.assigned_to) == ["Robot #2", "Robot #3"]
+    for event in store.events_after(0):
+        run(vda.on_event(event))
+    orders = {t.split("/")[3]: body for t, body in broker.sent if t.endswith("/order")}
+    assert sorted(orders) == ["agv2", "agv3"]  # one each, both naming the task
+    assert {o["orderId"] for o in orders.values()} == {team.id}
+    for n, (serial, order) in enumerate(sorted(orders.items())):
+        assert schema_check("order", version, order) == []
+        action = order["nodes"][-1]["actions"][0]
+        done = {"actionId": action["actionId"], "actionType": action["actionType"],
+                "actionStatus": "FINISHED"}
+        run(vda.handle(topic(serial, "state"), state(serial, 10, version, orderId=team.id,
+                                                     actionStates=[done])))
+        # completed once the last member finished, not before
+        assert (store.fleet.tasks[team.id].status == "completed") == (n == 1)
+    assert store.fleet.tasks[team.id].reason == "completed by vehicle acme/agv3"
+
+
 def test_a_last_will_takes_the_task_to_another_robot_at_once(vda):
     version, store = vda.config.version, vda.store
     for i, serial in enumerate(("agv1", "agv2", "agv3")):
@@ -196,36 +220,85 @@ def _factsheet(actions: list[str]) -> dict[str, Any]:
             "agvGeometry": {}, "loadSpecification": {}}
 
 
-@pytest.mark.parametrize(("case", "code"), [
-    ("not json", "malformed_json"),
-    ("a list", "not_an_object"),
-    ("no lastNodeId", "invalid_message"),
-    ("too large", "too_large"),
-    ("another serial", "wrong_vehicle"),
-    ("header back", "header_backwards"),
-    ("wrong version", "wrong_version"),
-    ("unknown topic", "wrong_topic"),
-])
-def test_a_bad_message_is_dropped_and_counted_and_changes_nothing(vda, case, code):
-    version, store = vda.config.version, vda.store
-    run(vda.handle(topic("agv2", "state"), state("agv2", 5, version)))
-    before = (store.fleet.applied, len(store.events_after(0)))
+def _connection(serial: str, header: int, version: str, said: str = "ONLINE") -> bytes:
+    return message("connection", serial, header, version, connectionState=said)
+
+
+def _hostile(version: str) -> dict[str, tuple[str, bytes]]:
+    """Each bad inbound case: where it arrives, and what."""
     good = json.loads(state("agv2", 6, version))
-    payloads = {
-        "not json": b"{nope", "a list": b"[1, 2]",
-        "no lastNodeId": json.dumps({k: v for k, v in good.items()
-                                     if k != "lastNodeId"}).encode(),
-        "too large": json.dumps({**good, "pad": "x" * 300_000}).encode(),
-        "another serial": state("agv1", 6, version),
-        "header back": state("agv2", 4, version, batteryState={"batteryCharge": 10.0,
-                                                               "charging": False}),
-        "wrong version": json.dumps({**good, "version": "1.1.0"}).encode(),
-        "unknown topic": state("agv2", 6, version)}
-    where = "uagv/v2/acme/agv2/whatever" if case == "unknown topic" else topic("agv2", "state")
-    run(vda.handle(where, payloads[case]))
+    sheet = {"headerId": 1, "timestamp": STAMP, "version": version, "manufacturer": "acme",
+             "serialNumber": "agv2", **_factsheet(["noop"])}
+    return {
+        "not json": (topic("agv2", "state"), b"{nope"),
+        "a list": (topic("agv2", "state"), b"[1, 2]"),
+        "not UTF-8": (topic("agv2", "state"), b'{"headerId": "\xff\xfe"}'),
+        "no lastNodeId": (topic("agv2", "state"), json.dumps(
+            {k: v for k, v in good.items() if k != "lastNodeId"}).encode()),
+        "battery a string": (topic("agv2", "state"), json.dumps(
+            {**good, "batteryState": {"batteryCharge": "full", "charging": False}}).encode()),
+        "too large": (topic("agv2", "state"), json.dumps(
+            {**good, "pad": "x" * 300_000}).encode()),
+        "another serial": (topic("agv2", "state"), state("agv1", 6, version)),
+        "header back": (topic("agv2", "state"), state(
+            "agv2", 4, version, batteryState={"batteryCharge": 10.0, "charging": False})),
+        "wrong version": (topic("agv2", "state"), json.dumps(
+            {**good, "version": "1.1.0"}).encode()),
+        "unknown topic": ("uagv/v2/acme/agv2/whatever", state("agv2", 6, version)),
+        "unknown vehicle": ("uagv/v2/acme/agv9/state", state("agv9", 6, version)),
+        "connection unknown state": (topic("agv2", "connection"),
+                                     _connection("agv2", 3, version, "GONE")),
+        "connection of another": (topic("agv2", "connection"),
+                                  _connection("agv1", 3, version, "OFFLINE")),
+        "connection too large": (topic("agv2", "connection"), json.dumps(
+            {**json.loads(_connection("agv2", 3, version, "OFFLINE")),
+             "pad": "x" * 300_000}).encode()),
+        "factsheet without its type": (topic("agv2", "factsheet"), json.dumps(
+            {k: v for k, v in sheet.items() if k != "typeSpecification"}).encode()),
+        "factsheet of another": (topic("agv2", "factsheet"), json.dumps(
+            {**sheet, "serialNumber": "agv1"}).encode()),
+        "factsheet not json": (topic("agv2", "factsheet"), b"\x00\x01"),
+        "factsheet empty": (topic("agv2", "factsheet"), b""),
+        "too deep": (topic("agv2", "state"), json.dumps(
+            {**good, "errors": [{"errorType": "x", "errorLevel": "WARNING",
+                                 "errorReferences": json.loads("[" * 40 + "]" * 40)}]}).encode()),
+    }
+
+
+HOSTILE = [
+    ("not json", "malformed_json"), ("a list", "not_an_object"),
+    ("not UTF-8", "malformed_json"), ("no lastNodeId", "invalid_message"),
+    ("battery a string", "invalid_message"), ("too large", "too_large"),
+    ("another serial", "wrong_vehicle"), ("header back", "header_backwards"),
+    ("wrong version", "wrong_version"), ("unknown topic", "wrong_topic"),
+    ("unknown vehicle", "unknown_vehicle"),
+    ("connection unknown state", "invalid_message"),
+    ("connection of another", "wrong_vehicle"), ("connection too large", "too_large"),
+    ("factsheet without its type", "invalid_message"),
+    ("factsheet of another", "wrong_vehicle"), ("factsheet not json", "malformed_json"),
+    ("factsheet empty", "empty"), ("too deep", "too_deep"),
+]
+
+
+@pytest.mark.parametrize(("case", "code"), HOSTILE, ids=[c for c, _ in HOSTILE])
+def test_a_bad_message_is_dropped_and_counted_and_changes_nothing(vda, case, code):
+    store = vda.store
+    run(vda.handle(topic("agv2", "state"), state("agv2", 5, vda.config.version)))
+    before = (store.fleet.applied, len(store.events_after(0)), vda.snapshot()["vehicles"],
+              dict(store.fleet.robots["Robot #2"].__dict__))
+    where, payload = _hostile(vda.config.version)[case]
+    run(vda.handle(where, payload))
     assert vda.dropped == {code: 1}
-    assert (store.fleet.applied, len(store.events_after(0))) == before
+    # nothing changed: not the fleet, its log, the robot, nor what the session knows
+    if code != "unknown_vehicle":
+        assert vda.snapshot()["vehicles"] == before[2]
+    assert (store.fleet.applied, len(store.events_after(0))) == before[:2]
+    assert dict(store.fleet.robots["Robot #2"].__dict__) == before[3]
     assert store.fleet.robots["Robot #2"].battery == 0.9
+
+
+def test_the_hostile_table_covers_every_drop_code():
+    assert {code for _, code in HOSTILE} == set(DROPS)
 
 
 def test_an_unknown_vehicle_is_listed_unbound_and_gets_no_work(vda):
@@ -236,3 +309,26 @@ def test_an_unknown_vehicle_is_listed_unbound_and_gets_no_work(vda):
     assert [(v["manufacturer"], v["serialNumber"], v["robot"]) for v in seen] == [
         ("other", "x9", None)]
     assert "other x9" not in store.fleet.robots and vda.dropped == {"unknown_vehicle": 1}
+    assert vda._client.sent == []  # not even asked for its factsheet: of no use
+
+
+def test_rules_onboard_an_unknown_vehicle_from_its_factsheet(vda):
+    version, store, broker = vda.config.version, vda.store, vda._client
+    features = list(store.fleet.feature_names)
+    vda.config = replace(vda.config, rules=CapabilityRules.parse({"rules": [
+        {"when": {"actionType": "pick"}, "give": ["Arm", "Camera"]},
+        {"when": {"navigationType": "AUTONOMOUS"}, "give": ["Mobile", "Land"]}]}, features))
+    run(vda.handle(topic("agv9", "state"), state("agv9", 0, version)))
+    assert [a["actionType"] for a in broker.of("instantActions")[-1]["actions"]] == \
+        ["factsheetRequest"]
+    assert vda.dropped == {"unknown_vehicle": 1}  # (a robot once its factsheet came)
+    sheet = _factsheet(["pick", "noop"])
+    sheet["typeSpecification"]["navigationTypes"] = ["AUTONOMOUS"]
+    run(vda.handle(topic("agv9", "factsheet"), message("factsheet", "agv9", 0, version,
+                                                       **sheet)))
+    robot = store.fleet.robots["acme agv9"]
+    assert robot.vda == {"manufacturer": "acme", "serialNumber": "agv9"}
+    assert sorted(robot.capabilities) == ["Arm", "Camera", "Land", "Mobile"]
+    # its last state applied at once: it is there, and it can be given work
+    assert (robot.status, robot.location, robot.actions) == (
+        "idle", {"x": 1.0, "y": 2.0}, ("pick", "noop"))

@@ -19,10 +19,11 @@ FRESH = 5.0
 def vda_view(store: Any, now: float) -> dict[str, Any]:
     seen = store.transport("vda")
     if seen is None:
-        return {"session": "none", "updated": None, "received": 0, "dropped": {},
+        return {"session": "none", "leader": None, "updated": None, "received": 0, "dropped": {},
                 "vehicles": []}
     updated, data = seen
     return {"session": "live" if now - updated <= FRESH else "lost",
+            "leader": data.get("leader"),
             "updated": round(updated * 1000), "received": data.get("received", 0),
             "dropped": data.get("dropped", {}), "vehicles": data.get("vehicles", [])}
 

@@ -32,6 +32,8 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
+import os
+import socket
 import time
 import uuid
 from collections import Counter
@@ -49,7 +51,7 @@ from ..store.follow import follow
 from . import mapping, messages
 from .capabilities import CapabilityRules
 
-__all__ = ["VdaConfig", "VdaTransport"]
+__all__ = ["DROPS", "VdaConfig", "VdaTransport"]
 
 log = logging.getLogger("socm.vda")
 
@@ -59,6 +61,18 @@ RESEND, SNAPSHOT, MAX_BACKOFF = 5.0, 1.0, 10.0
 #: A vehicle's problems are logged once a minute at most.
 LOG_EVERY = 60.0
 _INBOUND = ("state", "connection", "factsheet")
+
+#: Why an inbound message is dropped: the counts of ``GET /vda``'s ``dropped``.
+DROPS: dict[str, str] = {
+    **{code: why for code, why in messages.CODES.items()
+       if code not in ("unknown_topic", "not_in_version")},  # (checked first; writing only)
+    "wrong_topic": "the topic is not interface/v2/manufacturer/serialNumber/"
+                   "{state,connection,factsheet}",
+    "wrong_vehicle": "the message names another vehicle than its topic",
+    "header_backwards": "the headerId is not above the vehicle's last on that topic "
+                        "(and the vehicle did not reconnect)",
+    "unknown_vehicle": "no robot is this vehicle (it is listed unbound and gets no work)",
+}
 _OUTBOUND: dict[str, type[messages.Order] | type[messages.InstantActions]] = {
     "order": messages.Order, "instantActions": messages.InstantActions}
 
@@ -209,7 +223,7 @@ class VdaTransport:
             await _wait(stopping, SNAPSHOT)
             await self.store.run(self.store.save_transport, "vda", self.snapshot())
             for vehicle in list(self.vehicles.values()):
-                if vehicle.robot is not None and vehicle.connection == "ONLINE" \
+                if self._wanted(vehicle) and vehicle.connection == "ONLINE" \
                         and vehicle.factsheet is None \
                         and self.clock() - vehicle.asked_factsheet > RESEND:
                     await self._ask_factsheet(vehicle)
@@ -260,15 +274,18 @@ class VdaTransport:
                                              lambda fleet, now: fleet.by_vda(binding))
         return vehicle.robot
 
+    def _wanted(self, vehicle: _Vehicle) -> bool:
+        """Is the vehicle's factsheet of use: it is a robot, or the rules may onboard it?"""
+        return vehicle.robot is not None or self.config.rules is not None
+
     async def _on_connection(self, vehicle: _Vehicle, data: dict[str, Any],
                              retained: bool) -> None:
         vehicle.connection = data["connectionState"]
         robot = await self._robot(vehicle)
-        if robot is None:
-            return
-        if vehicle.connection == "ONLINE":
+        if vehicle.connection == "ONLINE" and self._wanted(vehicle):
             await self._ask_factsheet(vehicle)
-        elif not retained:  # OFFLINE, or CONNECTIONBROKEN (its last will): at once
+        elif robot is not None and not retained:
+            # OFFLINE, or CONNECTIONBROKEN (its last will): offline at once
             await self._report(robot, status="offline")
 
     async def _on_factsheet(self, vehicle: _Vehicle, data: dict[str, Any],
@@ -278,10 +295,14 @@ class VdaTransport:
         listed = [a.get("actionType") for a in
                   (data.get("protocolFeatures") or {}).get("agvActions") or []]
         actions = [a for a in listed if isinstance(a, str)] or None
-        if robot is None and self.config.rules is not None:
+        onboarded = robot is None and self.config.rules is not None
+        if onboarded:
+            assert self.config.rules is not None
             robot = await self._onboard(vehicle, self.config.rules.capabilities(data))
         if robot is not None and actions is not None:
             await self._report(robot, actions=actions)
+        if onboarded and vehicle.last_state is not None:
+            await self._on_state(vehicle, vehicle.last_state, retained)  # where it is now
 
     async def _onboard(self, vehicle: _Vehicle, capabilities: dict[str, float]) -> str:
         name = vehicle.key.replace("/", " ")
@@ -304,10 +325,11 @@ class VdaTransport:
         if vehicle.connection in ("UNKNOWN", "OFFLINE", "CONNECTIONBROKEN"):
             vehicle.connection = "ONLINE"  # (a state is the vehicle being there)
         robot = await self._robot(vehicle)
+        wanted = self._wanted(vehicle) and vehicle.factsheet is None
+        if wanted and self.clock() - vehicle.asked_factsheet > RESEND:
+            await self._ask_factsheet(vehicle)  # (again, if the first went unanswered)
         if robot is None:  # listed (unbound), and its state changes nothing
             return self._drop("unknown_vehicle", vehicle.key, "no robot is this vehicle")
-        if vehicle.factsheet is None and self.clock() - vehicle.asked_factsheet > RESEND:
-            await self._ask_factsheet(vehicle)  # (again, if the first went unanswered)
         report = mapping.state_report(data)
         task_id = await self.store.run(self.store.read,
                                        lambda fleet, now: fleet.robots[robot].task)
@@ -453,6 +475,7 @@ class VdaTransport:
 
     # -- what it sees ---------------------------------------------------------------------
     def _drop(self, code: str, vehicle: str | None, why: str) -> None:
+        assert code in DROPS, code
         self.dropped[code] += 1
         known = self.vehicles.get(vehicle or "")
         now = self.clock()
@@ -464,11 +487,15 @@ class VdaTransport:
 
     def snapshot(self) -> dict[str, Any]:
         """What the leader sees: counts, and each vehicle (bound or not)."""
-        return {"leader": True, "received": self.received, "dropped": dict(self.dropped),
+        return {"leader": _PROCESS, "received": self.received, "dropped": dict(self.dropped),
                 "vehicles": [{"manufacturer": v.manufacturer, "serialNumber": v.serial,
                               "robot": v.robot, "connection": v.connection,
                               "last_seen": v.last_seen, "factsheet": v.factsheet is not None}
                              for v in self.vehicles.values()]}
+
+
+#: This process, as ``GET /vda`` names the leader.
+_PROCESS = f"{socket.gethostname()}:{os.getpid()}"
 
 
 async def _wait(stopping: asyncio.Event, seconds: float) -> None:
