@@ -135,8 +135,12 @@ def test_old_module_names_still_work_and_say_where_they_moved():
 
 def test_every_error_code_is_documented():
     text = (ROOT / "docs" / "errors.md").read_text(encoding="utf-8")
-    documented = set(re.findall(r"^\| `([a-z_]+)` \|", text, flags=re.M))
+    errors, _, dropped = text.partition("## VDA 5050: messages dropped")
+    documented = set(re.findall(r"^\| `([a-z_]+)` \|", errors, flags=re.M))
     assert documented == set(socm.CODES)
+    from socm.service.vda.transport import DROPS  # noqa: PLC0415
+
+    assert set(re.findall(r"^\| `([a-z_]+)` \|", dropped, flags=re.M)) == set(DROPS)
     with pytest.raises(AssertionError, match="undocumented error code"):
         socm.InputError("x", code="no_such_code")
 
