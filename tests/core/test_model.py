@@ -476,6 +476,21 @@ def test_load_damaged_members(saved, tmp_path, member, value, fragment):
     _expect_model_file_error(path, fragment)
 
 
+@pytest.mark.parametrize(("member", "value", "code", "fragment"), [
+    ("params", "[" * 5000 + "]" * 5000, "too_deep", "nested deeper than 32 levels"),
+    ("scenario", '{"features": ' + "[" * 100 + "]" * 100 + "}", "too_deep", "nested deeper"),
+    ("params", '{"random_state": ' + "9" * 5000 + "}", "too_large", "5,000 digits"),
+    ("params", '{"rows": 8, "rows": 9}', "duplicate_key", "rows"),
+], ids=["deep params", "deep scenario", "long integer", "repeated key"])
+def test_crafted_json_members_are_one_error_of_the_contract(saved, tmp_path, member, value,
+                                                            code, fragment):
+    path = _rewrite(saved, tmp_path / "crafted.npz", **{member: np.array(value)})
+    with pytest.raises(socm.ModelFileError) as info:
+        socm.SOCM.load(path)
+    assert info.value.code == code and fragment in str(info.value)
+    assert f"damaged socm model file ({member}: " in str(info.value)
+
+
 @pytest.mark.parametrize(("weights", "reason"), [
     (np.zeros((8, 8, 22)), "weights of shape (8, 8, 22) are not a lattice of the scenario's "
                            "23 dimensions"),

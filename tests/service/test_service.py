@@ -8,6 +8,7 @@ import threading
 import time
 
 import httpx
+import numpy as np
 import pytest
 import sqlalchemy as sa
 from fastapi.testclient import TestClient
@@ -415,6 +416,17 @@ def test_a_new_model_keeps_tasks_in_flight_and_a_bad_one_changes_nothing(service
     assert new.json()["params"]["random_state"] == 5
     kept = service.call("GET", f"/tasks/{door['booking']['id']}").json()
     assert kept["assigned_to"] == door["assigned_to"] and kept["status"] == "dispatched"
+
+
+def test_a_crafted_model_upload_is_a_422_never_a_500(service, paper_file, tmp_path):
+    with np.load(paper_file) as data:
+        members = {k: data[k] for k in data.files}
+    members["params"] = np.array("[" * 5000 + "]" * 5000)
+    np.savez(tmp_path / "crafted.npz", **members)
+    put = {**service.as_("admin"), "Content-Type": "application/octet-stream"}
+    r = service.http.put("/model", content=(tmp_path / "crafted.npz").read_bytes(), headers=put)
+    assert error(r, 422)["code"] == "too_deep"
+    assert service.call("GET", "/model").json()["model_id"] == 1  # nothing changed
 
 
 # -- restarts and the database -------------------------------------------------------------

@@ -124,6 +124,8 @@ def test_the_file_format_round_trips_and_names_default(tmp_path):
     ({"precedence_constraints": [[1, True]]}, "wrong_type", ("precedence_constraints", 0)),
     ({"robots": ["a", "a"]}, "duplicate_name", ("robots",)),
     ({"robots": ["a\nb", "c"]}, "invalid_name", ("robots", 0)),
+    ({"skills": ["weld", "lift,carry"]}, "invalid_name", ("skills", 1)),
+    ({"skills": ["a=1", "b"]}, "invalid_name", ("skills", 0)),
     ({"extra": 1}, "unknown_field", ("extra",)),
     ({"T_e": [0, 10**400, 50, 0]}, "out_of_range", ("T_e",)),
     ({"T_e": [0, 1e19, 50, 0]}, "out_of_range", ("T_e", 1)),

@@ -30,6 +30,7 @@ from ..core.ensemble import Ensemble
 from ..core.errors import InputError, ModelFileError
 from ..core.model import SOCM
 from ..core.scenario import ScenarioWarning, validate_scenario
+from .data import parse_json
 from .outputs import atomic_path
 
 __all__ = ["FORMATS", "MAX_MODEL_BYTES", "VERSION", "load_model", "read_model_bytes",
@@ -162,20 +163,29 @@ def _load(m: Mapping[str, NDArray[Any]], path: str, kind: type[Persistent] | Non
         for name in ("params", "scenario"):
             if m[name].shape != () or m[name].dtype.kind != "U":
                 raise ModelFileError(f"{name} is not a string")
-        params = json.loads(str(m["params"]))
+        params = _member_json(m, "params")
         with warnings.catch_warnings():  # warned about when the model was trained
             warnings.simplefilter("ignore", ScenarioWarning)
-            scenario = validate_scenario(json.loads(str(m["scenario"])), "scenario")
+            scenario = validate_scenario(_member_json(m, "scenario"), "scenario")
         for name in _MEMBERS[2:4] + _EXTRA.get(cls.file_format, ()):
             if m[name].dtype.kind not in "biuf":
                 raise ModelFileError(f"{name} holds {m[name].dtype} values, not real numbers")
         return cls.from_arrays(m, scenario, params)
-    except json.JSONDecodeError as exc:
-        raise ModelFileError(f"{path}: damaged socm model file ({exc})") from None
     except InputError as exc:  # a ModelFileError, or the stored scenario's own problem
         raise ModelFileError(f"{path}: damaged socm model file ({exc})",
                              code=exc.code if isinstance(exc, ModelFileError)
                              else "invalid_model_file") from None
+
+
+def _member_json(m: Mapping[str, NDArray[Any]], name: str) -> Any:
+    """A JSON member, read as every other file's JSON is (bounded depth, values and
+    digits; no repeated key): a crafted file is one error, never an internal one."""
+    try:
+        return parse_json(str(m[name]))
+    except json.JSONDecodeError as exc:
+        raise ModelFileError(f"{name}: not JSON ({exc})", code="invalid_model_file") from None
+    except InputError as exc:
+        raise ModelFileError(f"{name}: {exc.message}", code=exc.code) from None
 
 
 _io_hooks.save_model = save_model

@@ -30,7 +30,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..core.errors import InputError, ScenarioError, describe_value
-from ..core.names import clean_name
+from ..core.names import clean_feature_name, clean_name
 from .data import read_data
 from .outputs import atomic_path
 
@@ -277,7 +277,11 @@ def _names(value: Any, key: str, stem: str, count: int) -> tuple[str, ...]:
         return tuple(f"{stem}_{i}" for i in range(count))
     if not isinstance(value, list) or len(value) != count:
         raise ScenarioError(f"a list of {count} names", (key,), code="wrong_type")
-    names = tuple(clean_name(name, f"a {stem} name", (key, i)) for i, name in enumerate(value))
+    if stem == "skill":  # skills are the socm planner's features: no ',' or '='
+        names = tuple(clean_feature_name(name, (key, i)) for i, name in enumerate(value))
+    else:
+        names = tuple(clean_name(name, f"a {stem} name", (key, i))
+                      for i, name in enumerate(value))
     if len(set(names)) < len(names):
         raise ScenarioError("names must differ", (key,), code="duplicate_name")
     return names
