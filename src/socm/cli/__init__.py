@@ -1,5 +1,5 @@
 """The ``socm`` command line: a thin layer over the library, one module per group of
-commands (``scenarios``, ``models``, ``research``, ``sim``, ``service``).
+commands (``scenarios``, ``models``, ``research``, ``sim``, ``service``, ``vda``).
 
 Exit codes: 0 success, 2 bad input or usage (one line on stderr), 1 an
 unexpected failure (a bug: one line, and the traceback with ``SOCM_DEBUG=1``).
@@ -19,7 +19,7 @@ import typer
 
 from .. import __version__
 from ..core.errors import InputError
-from . import models, research, scenarios, service, sim  # noqa: F401  (they register commands)
+from . import models, research, scenarios, service, sim, vda  # noqa: F401 (they register commands)
 from ._common import app, err, out
 
 __all__ = ["app", "main"]
