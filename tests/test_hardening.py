@@ -224,6 +224,12 @@ def test_a_signal_during_reproduce_leaves_nothing_behind(tmp_path, signum, code,
     assert proc.poll() is None
     proc.send_signal(signum)
     out, err = proc.communicate(timeout=60)
+    if stage == "writing" and proc.returncode == 0:
+        # the signal came as the finished output was moved into place and the process
+        # was ending (a busy machine let the staging be seen late): all, not nothing
+        assert err == "" and not any(p.name.startswith(".rep.") for p in tmp_path.iterdir())
+        assert (tmp_path / "rep" / "report.md").is_file()
+        return
     assert proc.returncode == code, err
     assert err == f"socm: {line}\n"
     assert listing(tmp_path) == []

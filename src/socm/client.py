@@ -9,20 +9,46 @@
 Errors the service answers (4xx, 503) are raised as :class:`ServiceError`,
 an :class:`~socm.InputError` with the service's ``code``, ``loc`` and
 ``message`` and the HTTP ``status``; a service that cannot be reached is
-``ServiceError`` with code ``unreachable``.
+``ServiceError`` with code ``unreachable``, and an answer that is not the service's
+(an HTML page, a redirect, JSON of another shape: another server at that URL) is
+``ServiceError`` with code ``not_a_service``, naming the URL and what came back.
+Every answer is checked against the service's own response models
+(:mod:`socm.service.schemas`) before it is returned.
+
+:meth:`FleetClient.submit_task` always sends a ``request_id`` (a new one from
+:func:`new_request_id` unless given), so a submission is safe to send twice: the
+service makes one task and answers the first again. When an attempt gets no
+answer (a timeout, a refused or dropped connection) the client sends the same
+body, same id, again: ``retries`` more times (default 2), after 0.5 s then 1 s.
+Only submissions are retried; other calls raise ``unreachable`` at once.
 """
 
 from __future__ import annotations
 
 import json
+import time
+import uuid
 from collections.abc import Iterator
+from functools import cache
 from typing import Any
 
 import httpx
+from pydantic import TypeAdapter, ValidationError
 
 from .core.errors import CODES, InputError
+from .service import schemas
 
-__all__ = ["FleetClient", "ServiceError"]
+__all__ = ["FleetClient", "ServiceError", "new_request_id"]
+
+#: Seconds before the first retry of a submission; each next waits twice as long.
+RETRY_DELAY = 0.5
+# no answer, or none whole: the request may or may not have been acted on
+_RETRIED = (httpx.TimeoutException, httpx.NetworkError, httpx.RemoteProtocolError)
+
+
+def new_request_id() -> str:
+    """A fresh ``request_id``: a random UUID (122 random bits), never sent before."""
+    return str(uuid.uuid4())
 
 
 class ServiceError(InputError):
@@ -34,12 +60,14 @@ class ServiceError(InputError):
 
 
 class FleetClient:
-    """The service at ``url`` with the bearer ``token``."""
+    """The service at ``url`` with the bearer ``token``; a submission that gets no
+    answer is sent again ``retries`` more times, with the same ``request_id``."""
 
     def __init__(self, url: str, token: str | None, *, timeout: float = 10.0,
-                 transport: httpx.BaseTransport | None = None):
+                 transport: httpx.BaseTransport | None = None, retries: int = 2):
         headers = {"Authorization": f"Bearer {token}"} if token else {}
         self.url = url.rstrip("/")
+        self.retries = retries
         self._http = httpx.Client(base_url=self.url, headers=headers, timeout=timeout,
                                   transport=transport)
 
@@ -54,17 +82,17 @@ class FleetClient:
 
     # -- robots ------------------------------------------------------------------------------
     def health(self) -> dict:
-        return self._call("GET", "/health")
+        return self._call("GET", "/health", expect=dict[str, str])
 
     def list_robots(self) -> list[dict]:
-        return self._call("GET", "/robots")
+        return self._call("GET", "/robots", expect=list[schemas.RobotOut])
 
     def get_robot(self, name: str) -> dict:
-        return self._call("GET", f"/robots/{_part(name)}")
+        return self._call("GET", f"/robots/{_part(name)}", expect=schemas.RobotOut)
 
     def register_robot(self, name: str, capabilities, *, status: str = "idle",
                        battery: float | None = None, location: dict | None = None) -> dict:
-        return self._call("POST", "/robots", json=_given(
+        return self._call("POST", "/robots", expect=schemas.RobotOut, json=_given(
             name=name, capabilities=capabilities, status=status, battery=battery,
             location=location))
 
@@ -73,7 +101,8 @@ class FleetClient:
 
     def report_state(self, name: str, status: str, *, battery: float | None = None,
                      location: dict | None = None, capabilities=None) -> dict:
-        return self._call("PUT", f"/robots/{_part(name)}/state", json=_given(
+        return self._call("PUT", f"/robots/{_part(name)}/state", expect=schemas.RobotOut,
+                          json=_given(
             status=status, battery=battery, location=location, capabilities=capabilities))
 
     # -- tasks -------------------------------------------------------------------------------
@@ -81,13 +110,18 @@ class FleetClient:
                     requires=None, cue=None, priority: int = 0, policy: str = "allocate",
                     labels: list[str] | None = None, request_id: str | None = None,
                     earliest_start_millis: int | None = None) -> dict:
-        return self._call("POST", "/tasks", json=_given(
+        """A new task (201), or the task an earlier submission with this ``request_id``
+        made (200). Without ``request_id`` a new one is sent (the answer's
+        ``booking.request_id``); either way an attempt that gets no answer is sent
+        again, same body and id, so a timeout never books twice."""
+        return self._call("POST", "/tasks", attempts=1 + max(0, self.retries),
+                          expect=schemas.TaskOut, json=_given(
             task=task, symbol=symbol, requires=requires, cue=cue, priority=priority,
-            policy=policy, labels=labels, request_id=request_id,
+            policy=policy, labels=labels, request_id=request_id or new_request_id(),
             unix_millis_earliest_start_time=earliest_start_millis))
 
     def get_task(self, task_id: str) -> dict:
-        return self._call("GET", f"/tasks/{_part(task_id)}")
+        return self._call("GET", f"/tasks/{_part(task_id)}", expect=schemas.TaskOut)
 
     def list_tasks(self, status: list[str] | str | None = None, *, limit: int = 100,
                    after: str | None = None) -> list[dict]:
@@ -96,19 +130,21 @@ class FleetClient:
             params["status"] = [status] if isinstance(status, str) else list(status)
         if after is not None:
             params["after"] = after
-        return self._call("GET", "/tasks", params=params)
+        return self._call("GET", "/tasks", params=params, expect=list[schemas.TaskOut])
 
     def start_task(self, task_id: str) -> dict:
-        return self._call("POST", f"/tasks/{_part(task_id)}/start")
+        return self._call("POST", f"/tasks/{_part(task_id)}/start", expect=schemas.TaskOut)
 
     def complete_task(self, task_id: str) -> dict:
-        return self._call("POST", f"/tasks/{_part(task_id)}/complete")
+        return self._call("POST", f"/tasks/{_part(task_id)}/complete",
+                          expect=schemas.TaskOut)
 
     def fail_task(self, task_id: str, reason: str = "") -> dict:
-        return self._call("POST", f"/tasks/{_part(task_id)}/fail", json={"reason": reason})
+        return self._call("POST", f"/tasks/{_part(task_id)}/fail", json={"reason": reason},
+                          expect=schemas.TaskOut)
 
     def cancel_task(self, task_id: str) -> dict:
-        return self._call("POST", f"/tasks/{_part(task_id)}/cancel")
+        return self._call("POST", f"/tasks/{_part(task_id)}/cancel", expect=schemas.TaskOut)
 
     # -- events and the model ----------------------------------------------------------------
     def events(self, after: int = 0, *, follow: bool = False) -> Iterator[dict]:
@@ -117,31 +153,45 @@ class FleetClient:
         try:
             with self._http.stream("GET", "/events", params=params,
                                    timeout=None if follow else self._http.timeout) as resp:
-                if resp.status_code >= 400:
+                if not resp.headers.get("content-type", "").startswith("text/event-stream"):
                     resp.read()
-                    _raise(resp)
+                    _answered(resp)
+                    raise _not_a_service(resp, "not an event stream")
                 for line in resp.iter_lines():
                     if line.startswith("data: "):
-                        yield json.loads(line[6:])
+                        yield _checked(resp, _parsed(resp, line[6:]), schemas.EventOut)
         except httpx.TransportError as exc:
             raise _unreachable(self.url, exc) from None
 
     def get_model(self) -> dict:
-        return self._call("GET", "/model")
+        return self._call("GET", "/model", expect=schemas.ModelOut)
 
     def put_model(self, data: bytes) -> dict:
-        return self._call("PUT", "/model", content=data,
+        return self._call("PUT", "/model", content=data, expect=schemas.ModelOut,
                           headers={"Content-Type": "application/octet-stream"})
 
     # -- inside ------------------------------------------------------------------------------
-    def _call(self, method: str, path: str, **kwargs):
-        try:
-            resp = self._http.request(method, path, **kwargs)
-        except httpx.TransportError as exc:
-            raise _unreachable(self.url, exc) from None
-        if resp.status_code >= 400:
-            _raise(resp)
-        return resp.json() if resp.content else None
+    def _call(self, method: str, path: str, *, expect: Any = None, attempts: int = 1,
+              **kwargs: Any) -> Any:
+        """One call, its answer checked to be an ``expect`` (``None``: no body);
+        ``attempts`` > 1 (a request safe to repeat): sent again while it gets no answer."""
+        for attempt in range(attempts):
+            try:
+                resp = self._http.request(method, path, **kwargs)
+                break
+            except _RETRIED as exc:
+                if attempt + 1 == attempts:
+                    raise _unreachable(self.url, exc, attempts) from None
+                time.sleep(RETRY_DELAY * 2 ** attempt)
+            except httpx.TransportError as exc:
+                raise _unreachable(self.url, exc) from None
+        _answered(resp)
+        if expect is None:
+            return None
+        if not resp.headers.get("content-type", "").startswith("application/json"):
+            raise _not_a_service(resp, f"{resp.headers.get('content-type') or 'a body'} "
+                                 "where JSON was due")
+        return _checked(resp, _parsed(resp, resp.text), expect)
 
 
 def _given(**fields) -> dict:
@@ -155,16 +205,60 @@ def _part(value: str) -> str:
     return quote(value, safe="")
 
 
-def _raise(resp: httpx.Response):
+def _answered(resp: httpx.Response) -> None:
+    """Raise what an answer that is not a success says: the service's error, or that
+    it is not the service's (a redirect, a status no endpoint answers)."""
+    if resp.status_code >= 400:
+        _raise(resp)
+    if not 200 <= resp.status_code < 300:
+        where = resp.headers.get("location")
+        raise _not_a_service(resp, f"a redirect to {where}" if where else "no answer of "
+                             "the service's")
+
+
+def _raise(resp: httpx.Response) -> None:
     try:
-        body = resp.json()
-        message, loc, code = body["message"], tuple(body.get("loc", ())), body["code"]
-    except (ValueError, KeyError, TypeError):  # not the service's error body
-        raise ServiceError(f"the service answered {resp.status_code} "
-                           f"{resp.reason_phrase}", status=resp.status_code) from None
-    raise ServiceError(message, loc, code=code, status=resp.status_code)
+        body = _error(resp.json())
+    except (ValueError, ValidationError):  # not the service's error body
+        raise _not_a_service(resp, "an error that is not the service's") from None
+    raise ServiceError(body.message, tuple(body.loc), code=body.code, status=resp.status_code)
 
 
-def _unreachable(url: str, exc: Exception) -> ServiceError:
-    return ServiceError(f"no answer from {url} ({type(exc).__name__}: {exc})", ("--url",),
-                        code="unreachable")
+def _not_a_service(resp: httpx.Response, what: str) -> ServiceError:
+    return ServiceError(f"{resp.request.url} answered {resp.status_code} "
+                        f"{resp.reason_phrase} with {what}: is a socm service at this URL?",
+                        ("--url",), code="not_a_service", status=resp.status_code)
+
+
+def _parsed(resp: httpx.Response, text: str) -> Any:
+    try:
+        return json.loads(text)
+    except ValueError:
+        raise _not_a_service(resp, "text that is not JSON") from None
+
+
+@cache
+def _adapter(expect: Any) -> TypeAdapter[Any]:
+    return TypeAdapter(expect)
+
+
+def _checked(resp: httpx.Response, value: Any, expect: Any) -> Any:
+    """``value`` (as it came), once it is shown to be an ``expect``."""
+    try:
+        _adapter(expect).validate_python(value)
+    except ValidationError as exc:
+        first = exc.errors()[0]
+        where = ".".join(str(part) for part in first["loc"]) or "the answer"
+        raise _not_a_service(resp, f"JSON of another shape ({where}: {first['msg']})"
+                             ) from None
+    return value
+
+
+def _error(value: Any) -> schemas.ErrorOut:
+    return schemas.ErrorOut.model_validate(value)
+
+
+def _unreachable(url: str, exc: Exception, attempts: int = 1) -> ServiceError:
+    tries = f", {attempts} attempts" if attempts > 1 else ""
+    return ServiceError(f"no answer from {url} ({type(exc).__name__}: {exc}{tries})",
+                        ("--url",), code="unreachable")

@@ -93,6 +93,24 @@ def test_names_are_normalised_so_one_name_is_one_feature():
     assert info.value.code == "duplicate_feature"
 
 
+@pytest.mark.parametrize("char", ["\u200b", "\u200d", "\u202e", "\u2066", "\ufeff",
+                                  "\u00ad", "\u061c", "\U000e0001", "\x1b", "\x7f"])
+def test_invisible_bidirectional_and_control_characters_are_refused(char):
+    """Unicode's format characters (Cf) and controls make two names look alike, or one
+    read backwards: refused, the character named, wherever it stands."""
+    for name in (f"Arm{char}", f"{char}Arm", f"A{char}rm"):
+        with pytest.raises(InputError) as info:
+            Query.of(requires=[name])
+        assert info.value.code == "invalid_name" and info.value.loc == ("requires", 0)
+        assert f"U+{ord(char):04X}" in info.value.message
+        assert char not in info.value.message  # quoted escaped, never as itself
+        with pytest.raises(InputError):
+            Query.of(task=name)
+    with pytest.raises(InputError, match="U\\+202E RIGHT-TO-LEFT OVERRIDE"):
+        Query.of(task="Door\u202e")
+    assert Query.of(task="Caf\u00e9 \u00e0 la carte").task_id == "Caf\u00e9 \u00e0 la carte"
+
+
 def test_the_same_mistake_is_refused_the_same_way_everywhere(model, cwd, capsys):
     """A boolean weight and a feature given twice, from Python, a tasks file and the CLI."""
     for bad, code in (({"Arm": True}, "wrong_type"), (["Arm", "Arm"], "duplicate_feature")):

@@ -203,6 +203,16 @@ INVALID = [
      "a name must not be empty", "invalid_name"),
     ("control character", _set(("tasks", 1, "id"), "Do\x00or"), ("tasks", 1, "id"),
      "a name 'Do\\x00or' holds the control character U+0000", "invalid_name"),
+    # invisible and bidirectional characters: two names that look the same on screen
+    ("right-to-left override", _set(("robots", 0, "name"), "Robot\u202e1"),
+     ("robots", 0, "name"), "a name 'Robot\\u202e1' holds the invisible format character "
+     "U+202E RIGHT-TO-LEFT OVERRIDE", "invalid_name"),
+    ("zero-width space", _set(("tasks", 1, "id"), "Do\u200bor"), ("tasks", 1, "id"),
+     "a name 'Do\\u200bor' holds the invisible format character U+200B ZERO WIDTH SPACE",
+     "invalid_name"),
+    ("byte-order mark in a feature", _set(("features", 0, "name"), "\ufeffCamera"),
+     ("features", 0, "name"), "a feature name '\\ufeffCamera' holds the invisible format "
+     "character U+FEFF ZERO WIDTH NO-BREAK SPACE", "invalid_name"),
 ]
 
 

@@ -150,6 +150,37 @@ def test_the_same_request_id_is_one_task(paper):
     assert again is first and none == [] and len(fleet.tasks) == 1
 
 
+def test_a_request_id_reused_for_another_request_is_a_conflict_naming_it(paper):
+    fleet, _ = online(paper)
+    first, _ = fleet.submit({"requires": {"Arm": 1.0, "Camera": 0.5}}, now=1.0,
+                            request_id="abc", priority=2, labels=["x"],
+                            location={"x": 1, "y": 2}, duration=5)
+    same = {"priority": 2, "labels": ["x"], "location": {"x": 1.0, "y": 2.0}, "duration": 5.0}
+    # the same request, its features in another order: the first task, nothing new
+    again, none = fleet.submit({"requires": {"Camera": 0.5, "Arm": 1}}, now=2.0,
+                               request_id="abc", **same)
+    assert again is first and none == []
+    for query, changed, field in (
+            ({"requires": {"Arm": 1.0}}, {}, "query"),
+            ({"requires": {"Arm": 1.0, "Camera": 0.5}}, {"policy": "refuse"}, "policy"),
+            ({"requires": {"Arm": 1.0, "Camera": 0.5}}, {"priority": 3}, "priority"),
+            ({"requires": {"Arm": 1.0, "Camera": 0.5}}, {"labels": []}, "labels"),
+            ({"requires": {"Arm": 1.0, "Camera": 0.5}}, {"location": None}, "location"),
+            ({"requires": {"Arm": 1.0, "Camera": 0.5}}, {"earliest_start": 9.0},
+             "earliest start"),
+            ({"requires": {"Arm": 1.0, "Camera": 0.5}}, {"action": {"actionType": "pick"}},
+             "action")):
+        with pytest.raises(FleetError) as err:
+            fleet.submit(query, now=3.0, request_id="abc", **{**same, **changed})
+        assert err.value.code == "conflict" and err.value.loc == ("request_id",)
+        assert err.value.message.startswith(
+            f"request_id 'abc' was used for task 'task-1' with another {field}")
+    assert len(fleet.tasks) == 1
+    # a learned task's own action, given or not, is the same request
+    door, _ = fleet.submit("Door", now=4.0, request_id="door")
+    assert fleet.submit("Door", now=5.0, request_id="door", action=door.action)[0] is door
+
+
 def test_replaying_the_events_rebuilds_the_fleet(paper):
     fleet, log = online(paper, timeout=10.0)
     for i, query in enumerate(["Door", {"symbol": "Stairs"}, {"cue": ["Aquatic"]}, "Door"]):
@@ -246,6 +277,10 @@ def test_ended_tasks_past_the_bound_leave_memory_and_read_back_from_their_events
     assert fleet.by_request == {"r2": "task-3", "r3": "task-4"}  # what is held, no more
     again, events = fleet.submit("Door", now=10.0, request_id="r0")  # retried, long ended
     assert events == [] and again == ended[0]
+    with pytest.raises(FleetError, match="request_id 'r0' was used for task 'task-1' with "
+                                         "another query") as err:  # compared as read back
+        fleet.submit({"symbol": "Door"}, now=10.0, request_id="r0")
+    assert err.value.code == "conflict"
     with pytest.raises(FleetError, match="cannot cancel"):
         fleet.cancel("task-1", now=11.0)
     for unknown_id in ("task-6", "task-0", "task-01", "Door"):

@@ -151,6 +151,53 @@ def test_a_request_id_makes_a_retry_safe(service):
     assert len(service.call("GET", "/tasks").json()) == 1
 
 
+def test_a_request_id_reused_with_another_body_is_a_conflict_naming_it(service):
+    service.online()
+    first = service.call("POST", "/tasks", "operator", json={
+        "requires": {"Arm": 1, "Camera": 0.5}, "request_id": "r-1", "labels": ["a"]})
+    assert first.status_code == 201
+    same = service.call("POST", "/tasks", "admin", json={  # features in another order
+        "requires": {"Camera": 0.5, "Arm": 1.0}, "labels": ["a"], "request_id": "r-1"})
+    assert same.status_code == 200 and same.json() == first.json()
+    for changed, field in (({"requires": ["Arm"]}, "query"), ({"task": "Door"}, "query"),
+                           ({"policy": "coalition"}, "policy"), ({"priority": 1}, "priority"),
+                           ({"labels": []}, "labels"), ({"duration": 3}, "duration"),
+                           ({"location": {"x": 0, "y": 0}}, "location")):
+        body = {"requires": {"Arm": 1, "Camera": 0.5}, "labels": ["a"], **changed}
+        if "task" in changed:
+            del body["requires"]
+        found = error(service.call("POST", "/tasks", "operator",
+                                   json={**body, "request_id": "r-1"}), 409)
+        assert (found["code"], found["loc"]) == ("conflict", ["request_id"])
+        assert found["message"].startswith(
+            f"request_id 'r-1' was used for task 'task-1' with another {field}")
+    assert len(service.call("GET", "/tasks").json()) == 1
+
+
+def test_a_client_that_timed_out_retries_with_the_same_id_and_books_once(service,
+                                                                          monkeypatch):
+    """The issue's case: the service made the task, the answer never came back."""
+    monkeypatch.setattr("socm.client.RETRY_DELAY", 0.0)
+    lost = []
+
+    def answer_lost(request: httpx.Request) -> httpx.Response:
+        r = service.http.request(request.method, request.url.path, content=request.content,
+                                 headers=request.headers)
+        if not lost:
+            lost.append(r)
+            raise httpx.ReadTimeout("timed out", request=request)
+        return httpx.Response(r.status_code, headers=r.headers, content=r.content)
+
+    from socm.client import FleetClient
+
+    with FleetClient("http://testserver", service.tokens["operator"],
+                     transport=httpx.MockTransport(answer_lost)) as client:
+        task = client.submit_task(task="Door")
+    assert lost[0].status_code == 201 and task == lost[0].json()
+    assert task["booking"]["request_id"] is not None
+    assert [t["booking"]["id"] for t in service.call("GET", "/tasks").json()] == ["task-1"]
+
+
 def test_ended_tasks_past_the_memory_bound_are_served_from_the_log(tmp_path, model_files,
                                                                      monkeypatch):
     monkeypatch.setattr("socm.service.store.KEEP_FINISHED", 2)
@@ -172,6 +219,10 @@ def test_ended_tasks_past_the_memory_bound_are_served_from_the_log(tmp_path, mod
         again = svc.call("POST", "/tasks", "operator", json={"task": "Door",
                                                             "request_id": "r-0"})
         assert again.status_code == 200 and again.json() == ended[0]
+        other = svc.call("POST", "/tasks", "operator", json={"symbol": "Door",
+                                                            "request_id": "r-0"})
+        assert error(other, 409)["message"].startswith(  # compared as read back from the log
+            "request_id 'r-0' was used for task 'task-1' with another query")
         body = error(svc.call("POST", "/tasks/task-1/cancel", "operator"), 409)
         assert body["code"] == "conflict" and "completed" in body["message"]
         page = svc.call("GET", "/tasks", params={"after": "task-1", "limit": 1}).json()
@@ -185,7 +236,11 @@ def test_ended_tasks_past_the_memory_bound_are_served_from_the_log(tmp_path, mod
         with TestClient(create_app(store, sweep_every=3600)) as http:
             again = http.post("/tasks", headers={"Authorization": f"Bearer {svc.admin}"},
                               json={"task": "Door", "request_id": "r-1"})
+            other = http.post("/tasks", headers={"Authorization": f"Bearer {svc.admin}"},
+                              json={"task": "Door", "priority": 5, "request_id": "r-1"})
         assert again.status_code == 200 and again.json() == ended[1]
+        assert error(other, 409)["message"].startswith(
+            "request_id 'r-1' was used for task 'task-2' with another priority")
     finally:
         store.close()
 
@@ -278,6 +333,89 @@ def test_malformed_bodies_paths_and_methods_are_errors_not_crashes(service):
         assert (body["code"], body["loc"]) == ("invalid_input", ["query", twice[-1][0]])
     both = service.call("GET", "/tasks", params=[("status", "queued"), ("status", "failed")])
     assert both.status_code == 200  # a list takes several
+
+
+def test_names_in_paths_follow_the_name_rule_of_bodies(service):
+    """A robot registered under one Unicode normalization is found, reported, tokened and
+    removed under another, and with spaces around; a name the rule refuses is refused
+    alike in a body and a path."""
+    import unicodedata
+    from urllib.parse import quote
+
+    composed = "Caf\u00e9 #4"
+    decomposed = unicodedata.normalize("NFD", composed)
+    made = service.call("POST", "/robots", json={"name": decomposed, "capabilities": ["Arm"]})
+    assert made.status_code == 201 and made.json()["name"] == composed
+    service.tokens["cafe"] = service.store.create_token("robot", composed)
+    for spelled in (composed, decomposed, f" {decomposed}  "):
+        path = f"/robots/{quote(spelled, safe='')}"
+        assert service.call("GET", path).json()["name"] == composed
+        r = service.call("PUT", f"{path}/state", "cafe", json={"status": "idle"})
+        assert r.status_code == 200 and r.json()["status"] == "idle"
+    assert service.call("GET", "/tasks/%20task-9%20").json()["loc"] == ["tasks", "task-9"]
+    for bad, char in (("Robot\u202e1", "U+202E RIGHT-TO-LEFT OVERRIDE"),
+                      ("\ufeffRobot #1", "U+FEFF ZERO WIDTH NO-BREAK SPACE"),
+                      ("Robot\u200b #1", "U+200B ZERO WIDTH SPACE"), ("Robot\t1", "U+0009")):
+        body = error(service.call("POST", "/robots", json={"name": bad,
+                                                           "capabilities": ["Arm"]}), 422)
+        assert (body["code"], body["loc"]) == ("invalid_name", ["name"])
+        assert char in body["message"] and bad not in body["message"]
+        for method, path in (("GET", "/robots/{}"), ("DELETE", "/robots/{}"),
+                             ("PUT", "/robots/{}/state")):
+            found = error(service.call(method, path.format(quote(bad, safe="")),
+                                       json={"status": "idle"}), 422)
+            assert (found["code"], found["loc"]) == ("invalid_name", ["path", "name"])
+            assert char in found["message"]
+        found = error(service.call("POST", f"/tasks/{quote(bad, safe='')}/cancel"), 422)
+        assert (found["code"], found["loc"]) == ("invalid_name", ["path", "task_id"])
+    body = error(service.call("POST", "/tasks", json={"requires": ["Arm\u2066"]}), 422)
+    assert (body["code"], body["loc"]) == ("invalid_name", ["body", "requires", 0])
+    gone = service.call("DELETE", f"/robots/{quote(decomposed + ' ', safe='')}")
+    assert gone.status_code == 204
+    assert composed not in [r["name"] for r in service.call("GET", "/robots").json()]
+
+
+@pytest.mark.parametrize(("path", "body", "loc"), [
+    ("/tasks", b'{"task": "Door", "task": "PU"}', ["body", "task"]),
+    ("/tasks", b'{"task": "Door", "location": {"x": 1, "y": 2, "x": 3}}',
+     ["body", "location", "x"]),
+    ("/tasks", b'{"requires": {"Arm": 1, "Arm": 0.5}}', ["body", "requires", "Arm"]),
+    ("/tasks", b'{"task": "Door", "action": {"actionType": "pick", "actionParameters": '
+               b'[{"key": "a", "value": 1}, {"key": "b", "value": 2, "key": "c"}]}}',
+     ["body", "action", "actionParameters", 1, "key"]),
+    ("/robots", b'{"name": "R9", "capabilities": ["Arm"], "name": "R10"}', ["body", "name"]),
+    ("/robots/Robot%20%231/state", b'{"status": "idle", "status": "error"}',
+     ["body", "status"]),
+    ("/tasks/task-1/fail", b'{"reason": "a", "reason": "b"}', ["body", "reason"]),
+    ("/planner", b'{"planner": "ranked", "planner": "greedy"}', ["body", "planner"]),
+])
+def test_a_key_given_twice_in_a_body_is_refused_at_the_key(service, path, body, loc):
+    service.call("POST", "/tasks", json={"task": "Door"})  # task-1, for the fail
+    before = service.store.events_after(0)
+    method = "PUT" if path.endswith(("/state", "/planner")) else "POST"
+    found = error(service.call(method, path, content=body,
+                               headers={"Content-Type": "application/json"}), 422)
+    assert (found["code"], found["loc"]) == ("duplicate_key", loc)
+    assert f"'{loc[-1]}' is given more than once" in found["message"]
+    assert service.store.events_after(0) == before  # nothing done
+
+
+def test_every_route_that_reads_a_body_reads_it_strictly():
+    import importlib
+    import pkgutil
+
+    from fastapi.routing import APIRoute
+
+    from socm.service import routers
+    from socm.service.bodies import JsonRoute
+
+    modules = [importlib.import_module(f"{routers.__name__}.{info.name}")
+               for info in pkgutil.iter_modules(routers.__path__)]
+    routes = [r for m in modules for r in m.router.routes if isinstance(r, APIRoute)]
+    with_body = [r.path for r in routes if r.body_field is not None]
+    assert {"/tasks", "/robots", "/planner"} <= set(with_body)
+    assert [r.path for r in routes if r.body_field is not None
+            and not isinstance(r, JsonRoute)] == []
 
 
 def test_bodies_past_the_bound_are_refused_with_413(service):

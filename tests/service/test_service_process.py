@@ -125,7 +125,9 @@ def test_sigkill_under_load_loses_nothing_acknowledged(tmp_path, paper_file):
                     seen["status"] == "queued"
             elif seen["status"] not in order:
                 assert now["status"] == seen["status"]  # ended stays ended
-            retry = http.post("/tasks", json={"task": "Door", "request_id": rid})
+            # the same request again (the same body): its task, nothing new
+            retry = http.post("/tasks", json={**seen["query"], "request_id": rid,
+                                              "priority": seen["booking"]["priority"]})
             assert retry.status_code == 200 and retry.json()["booking"]["id"] == task_id
         events = all_events(again.url, token)
         status = check_no_double_dispatch(events)
@@ -188,8 +190,12 @@ def test_the_fleet_commands_over_a_running_service(tmp_path, paper_file, monkeyp
         for name in PAPER_ROBOTS:
             assert run(capsys, "robot", "report", name, "--status", "idle")[0] == 0
         code, out, _ = run(capsys, "task", "submit", "Door", "--token", operator)
-        assert (code, out) == (0, "task-1: dispatched, Robot #2 (coverage 0.71)\n"
-                                  "  missing: Infrared, Pan-tilt\n")
+        *lines, rid = out.splitlines()
+        assert (code, lines) == (0, ["task-1: dispatched, Robot #2 (coverage 0.71)",
+                                     "  missing: Infrared, Pan-tilt"])
+        assert rid.startswith("  request_id: ")  # a retry with it books nothing more
+        code, again, _ = run(capsys, "task", "submit", "Door", "--request-id", rid[14:])
+        assert code == 0 and again == out
         code, out, _ = run(capsys, "task", "submit", "--cue", "Aquatic", "--json")
         cued = json.loads(out)
         assert code == 0 and cued["query"] == {"cue": {"Aquatic": 1.0}}

@@ -1,4 +1,4 @@
-"""``socm serve``, ``socm token create``, and the commands over a running service:
+"""``socm serve``, ``socm token create|list|revoke``, and the commands over a running service:
 ``socm task submit|list|show|cancel``, ``socm robot list|show|report``, ``socm events``.
 
 The service's own modules load only when one of these runs (``socm --help`` and
@@ -8,10 +8,12 @@ the research commands stay light).
 from __future__ import annotations
 
 import importlib
+from collections.abc import Iterator
+from contextlib import contextmanager
 from enum import StrEnum
 from pathlib import Path
 from types import ModuleType
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 from rich.table import Table
@@ -140,18 +142,92 @@ def serve_cmd(
 def token_create_cmd(
     role: Annotated[Role, typer.Option(help="viewer < operator < admin, or robot.")],
     db: DbOpt = DEFAULT_DB,
-    robot: Annotated[str | None, typer.Option(help="The robot a robot token speaks for.")
-                     ] = None,
+    robot: Annotated[str | None, typer.Option(help="The robot a robot token speaks for (a "
+                                                   "robot of the fleet).")] = None,
     name: Annotated[str, typer.Option(help="Who holds it (shown as a task's requester).")
                     ] = "",
+    expires: Annotated[str | None, typer.Option(
+        help="Refused after this long: 30d, 12h, 15m (s, m, h, d or w). Default: never.")
+                       ] = None,
+    init: Annotated[bool, typer.Option(
+        "--init", help="Make the database if there is none (else a missing one is an "
+                       "error).")] = False,
 ) -> None:
     """Print a new token (its last line of output); the database keeps only its hash."""
-    if (robot is None) == (role.value == "robot"):
-        raise InputError("--robot goes with --role robot, and only with it",
-                         ("--robot",), code="invalid_input")
-    store = _extra("socm.service.store").FleetStore(db)
+    tokens = _extra("socm.service.store.tokens")
+    with _at_options():
+        if (robot is None) == (role.value == "robot"):
+            raise InputError("--robot goes with --role robot, and only with it",
+                             ("robot",), code="invalid_input")
+        lifetime = None if expires is None else tokens.parse_duration(expires)
+        with _token_store(db, create=init) as store:
+            out.print(store.create_token(role.value, robot, name, expires=lifetime))
+
+
+@token_app.command("list")
+def token_list_cmd(db: DbOpt = DEFAULT_DB, json: JsonOpt = False) -> None:
+    """The tokens: holder, role, robot, prefix, when made, last used (to the minute),
+    expiry, state. Never a token nor its hash."""
+    stamp = _extra("socm.service.store.tokens").stamp
+    with _at_options(), _token_store(db) as store:
+        rows = store.list_tokens()
+    times = ("created", "last_used", "expires", "revoked")
+    if json:
+        print_json([{k: (None if v is None else stamp(v)) if k in times else v
+                     for k, v in row.items()} for row in rows])
+        return
+    table = Table(title=f"{len(rows)} token(s), times in UTC")
+    widths = {"role": 8, "state": 7, "created": 10, "last used": 10, "expires": 10}
+    for column in ("name", "role", "robot", "prefix", "created", "last used", "expires",
+                   "state"):
+        table.add_column(column, no_wrap=column == "prefix", overflow="fold",  # never cut
+                         min_width=widths.get(column, len(column)))  # (times: 2 lines)
+    for r in rows:
+        when = {k: "-" if r[k] is None else stamp(r[k], short=True) for k in times}
+        table.add_row(r["name"], r["role"], r["robot"] or "-", r["prefix"] or "-",
+                      when["created"], when["last_used"], when["expires"], r["state"])
+    out.print(table)
+
+
+@token_app.command("revoke")
+def token_revoke_cmd(
+    which: Annotated[str, typer.Argument(
+        metavar="NAME|PREFIX", help="The token's holder, or its prefix as socm token list "
+                                    "shows it (socm_ and 8 characters).")],
+    db: DbOpt = DEFAULT_DB,
+    every: Annotated[bool, typer.Option("--all", help="Revoke every token of that name.")
+                     ] = False,
+) -> None:
+    """Revoke a token: every service process refuses it within a second."""
+    with _at_options(), _token_store(db) as store:
+        revoked = store.revoke_tokens(which, every)
+    for r in revoked:
+        out.print(f"revoked {r['role']} token '{r['name']}' ({r['prefix'] or 'no prefix'})")
+
+
+_TOKEN_LOCS = {"db": "--db", "robot": "--robot", "name": "--name", "expires": "--expires",
+               "token": "NAME|PREFIX"}
+
+
+@contextmanager
+def _at_options() -> Iterator[None]:
+    """The library's errors about the token commands' inputs, located at their options."""
     try:
-        out.print(store.create_token(role.value, robot, name))
+        yield
+    except InputError as exc:
+        if not exc.loc or exc.loc[0] not in _TOKEN_LOCS:
+            raise
+        raise type(exc)(exc.message, (_TOKEN_LOCS[str(exc.loc[0])], *exc.loc[1:]),
+                        code=exc.code) from None
+
+
+@contextmanager
+def _token_store(url: str, create: bool = False) -> Iterator[Any]:
+    """The store at ``url``, which must hold a fleet (unless it is to be ``create``-d)."""
+    store = _extra("socm.service.store").FleetStore(url)
+    try:
+        store.check_database(create)
+        yield store
     finally:
         store.close()
 
@@ -165,16 +241,30 @@ def task_submit_cmd(
     policy: Annotated[Policy, typer.Option(help="allocate, refuse or coalition.")
                       ] = Policy.allocate,
     label: Annotated[list[str] | None, typer.Option(help="A label (repeatable).")] = None,
-    request_id: Annotated[str | None, typer.Option(help="Resubmitting the same id "
-                                                        "returns the same task.")] = None,
+    request_id: Annotated[str | None, typer.Option(
+        help="The submission's id (default: a new one, printed). Submitting again with "
+             "the same id and task returns the first task and books nothing.")] = None,
     url: UrlOpt = DEFAULT_URL, token: TokenOpt = None, json: JsonOpt = False,
 ) -> None:
-    """Submit a task; prints where it went."""
+    """Submit a task; prints where it went, and its request id: a retry with
+    --request-id ID after an error is safe (the client itself retries a timeout)."""
     query = query_of(task, symbol, requires, cue)
+    client_module = _extra("socm.client")
+    rid = request_id if request_id is not None else client_module.new_request_id()
     with _client(url, token) as client:
-        _print_task(client.submit_task(**query.to_dict(), priority=priority,
-                                       policy=policy.value, labels=label or [],
-                                       request_id=request_id), json)
+        try:
+            made = client.submit_task(**query.to_dict(), priority=priority,
+                                      policy=policy.value, labels=label or [],
+                                      request_id=rid)
+        except client_module.ServiceError as exc:
+            if exc.code != "unreachable":
+                raise
+            raise client_module.ServiceError(
+                f"{exc.message}; the task may have been made: to retry safely, submit "
+                f"again with --request-id {rid}", exc.loc, code=exc.code) from None
+    _print_task(made, json)
+    if not json:
+        out.print(f"  request_id: {rid}")
 
 
 @task_app.command("list")

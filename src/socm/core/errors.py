@@ -54,6 +54,8 @@ CODES: dict[str, str] = {
     "malformed_request": "a request body that is not JSON, or a parameter of the wrong form",
     "method_not_allowed": "an HTTP method the path does not take (HTTP 405)",
     "unavailable": "the service's database does not answer (HTTP 503)",
+    "too_many_requests": "past a documented bound on open event streams or WebSockets "
+                         "waiting for a token (HTTP 429)",
     # queries and parameters
     "invalid_query": "not exactly one of task, symbol, requires or cue",
     "invalid_parameter": "a parameter name the estimator does not take",
@@ -65,6 +67,8 @@ CODES: dict[str, str] = {
     # resources
     "out_of_memory": "a run too large for this machine's memory",
     "unreachable": "a server (a Dask scheduler, the fleet service) that does not answer",
+    "not_a_service": "a URL that answers, but not as a socm service (an HTML page, a "
+                     "redirect, JSON of another shape)",
 }
 
 

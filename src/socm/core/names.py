@@ -3,7 +3,11 @@
 A name (a feature, a task id, a robot) is a string, stripped of surrounding
 whitespace and put in Unicode normal form C, so ``"é"`` typed either way is
 one name; it may not be empty, longer than :data:`MAX_NAME` characters, or
-hold a control character (NUL, newline, tab, ...). A feature's name may also
+hold a control character (NUL, newline, tab, ...) or an invisible format character
+(Unicode category Cf: zero-width spaces and joiners, bidirectional overrides such
+as U+202E, the byte-order mark), which would make two names look alike or one
+read backwards. :func:`clean_name` is the rule, wherever a name is read (files,
+Python calls, request bodies, URL paths, command-line options). A feature's name may also
 not hold ``,`` or ``=``, which separate the items and weights of
 ``--requires "A,B=0.5"``.
 
@@ -49,11 +53,23 @@ def clean_name(value: object, what: str = "a name", loc: Loc = ()) -> str:
     if len(name) > MAX_NAME:
         raise InputError(f"{what} is {len(name)} characters long; the limit is {MAX_NAME}",
                          loc, code="invalid_name")
-    bad = next((c for c in name if unicodedata.category(c) in ("Cc", "Zl", "Zp")), None)
+    bad = next((c for c in name if unicodedata.category(c) in _REFUSED), None)
     if bad is not None:
-        raise InputError(f"{what} {describe_value(name)} holds the control character "
-                         f"U+{ord(bad):04X}", loc, code="invalid_name")
+        kind = _REFUSED[unicodedata.category(bad)]
+        said = unicodedata.name(bad, "")
+        raise InputError(f"{what} {describe_value(name)} holds the {kind} "
+                         f"U+{ord(bad):04X}{' ' + said if said else ''}", loc,
+                         code="invalid_name")
     return name
+
+
+#: Unicode general categories a name may not hold, each with how a message says it: the
+#: controls and line breaks, and the invisible format characters (zero-width spaces and
+#: joiners, bidirectional overrides and isolates, the byte-order mark, soft hyphens) that
+#: make two names look the same on screen, or one read backwards.
+_REFUSED = {"Cc": "control character", "Zl": "control character",
+            "Zp": "control character", "Cf": "invisible format character",
+            "Cs": "unpaired surrogate"}
 
 
 def clean_feature_name(value: object, loc: Loc = ()) -> str:

@@ -250,15 +250,20 @@ class Fleet:
                location: Mapping[str, float] | None = None, duration: float | None = None,
                action: Mapping[str, Any] | None = None, task_id: str | None = None,
                loc: Loc = ("query",)) -> tuple[TaskState, list[Event]]:
-        """A new task; the same ``request_id`` again returns the first task and does
-        nothing (a client may retry safely). Errors about the query are at ``loc``.
+        """A new task; the same ``request_id`` again with the same submission returns
+        the first task and does nothing (a client may retry safely), with another is a
+        ``conflict`` (:meth:`_same_request`). Errors about the query are at ``loc``.
         Its id is ``task-<number>``, unless the caller names it (``task_id``: the
         simulator names a mission's tasks as the mission does). ``action``: what is
         done there (VDA 5050's shape), else the learned task's own, if it says one."""
         if request_id is not None:
             known = self.retention.request(request_id, self.by_request)
             if known is not None:
-                return self.task(known), []
+                first = self.task(known)  # held, or read back from its events
+                self._same_request(first, request_id, Query.parse(query, loc), priority=priority,
+                                   policy=policy, labels=labels, earliest_start=earliest_start,
+                                   location=location, duration=duration, action=action)
+                return first, []
         q = Query.parse(query, loc)
         scn = self.model.scenario_
         q.check(scn.task_ids, scn.feature_names, loc)
@@ -282,6 +287,40 @@ class Fleet:
         events = self._run([Event(EventType.TASK_SUBMITTED, now, task=task_id,
                                   reason="submitted", data=data)], now)
         return self.tasks[task_id], events
+
+    def _same_request(self, first: TaskState, request_id: str, query: Query, *,
+                      priority: int, policy: str, labels: Iterable[object],
+                      earliest_start: float | None, location: Mapping[str, float] | None,
+                      duration: float | None, action: Mapping[str, Any] | None) -> None:
+        """Refuse (``conflict``) a submission under the ``request_id`` of ``first`` that
+        asks for something else: another query (features in any order are one query),
+        policy, priority, labels, earliest start, place, duration or action (none: the
+        learned task's, as at submission). The requester is not compared: a request id
+        names one request fleet-wide. The task holds all of them, as its
+        ``task_submitted`` event does when it was read back from the log."""
+        stated = {"query": query.to_dict(), "policy": policy, "priority": priority,
+                  "labels": [str(label) for label in labels], "earliest start": earliest_start,
+                  "location": check_location(location), "duration": check_duration(duration)}
+        held = {"query": first.query.to_dict(), "policy": first.policy,
+                "priority": first.priority, "labels": list(first.labels),
+                "earliest start": first.earliest_start, "location": first.location,
+                "duration": first.duration}
+        differ = [k for k in stated if stated[k] != held[k]]
+        if action is not None:
+            differ += [] if check_action(action) == first.action else ["action"]
+        elif first.action is not None and first.action != self._learned_action(query):
+            differ.append("action")
+        if differ:
+            raise FleetError(f"request_id '{request_id}' was used for task '{first.id}' with "
+                             f"another {', '.join(differ)}; a retry sends the same request, "
+                             "a new request needs a new request_id", ("request_id",),
+                             code="conflict")
+
+    def _learned_action(self, query: Query) -> dict[str, Any] | None:
+        """The action of the learned task ``query`` names, if the model still has it."""
+        task = next((t for t in self.model.scenario_.tasks if t.id == query.task_id), None)
+        return task.action.model_dump() if task is not None and task.action is not None \
+            else None
 
     def assign(self, task_id: str, robots: list[str], now: float, reason: str = "assigned",
                eta: dict[str, float] | None = None) -> list[Event]:
@@ -368,17 +407,40 @@ class Fleet:
         return self._run(events, now)
 
     def switch_model(self, model: Allocator, now: float, label: str = "",
-                     model_id: int | None = None) -> list[Event]:
+                     model_id: int | None = None, on_conflict: str = "refuse") -> list[Event]:
         """Allocate with ``model`` from now on; tasks in flight keep their assignments.
-        ``model_id`` is recorded in the event, for whoever stores the models."""
-        if model.scenario_.feature_names != self.feature_names:
+        ``model_id`` is recorded in the event, for whoever stores the models.
+
+        An open task whose query the new model cannot answer (a learned task it does not
+        hold) would make every later decision fail: ``on_conflict="refuse"`` (the
+        default) refuses the model, naming those tasks; ``"fail"`` fails them first,
+        with the reason."""
+        check_choice("on_conflict", on_conflict, ("refuse", "fail"))
+        scn = model.scenario_
+        if scn.feature_names != self.feature_names:
             raise FleetError("the new model's features differ from the old one's; tasks in "
                              "flight could not be read", ("model",))
-        self.use_model(model)
-        scn = model.scenario_
-        return self._run([Event(EventType.MODEL_CHANGED, now, reason=label or "model changed",
-                                data={"model_id": model_id, "tasks": len(scn.tasks),
-                                      "features": len(scn.features)})], now)
+        conflicts = []
+        for task in self.tasks.values():
+            if task.status in OPEN:
+                try:
+                    task.query.check(scn.task_ids, scn.feature_names, ("query",))
+                except InputError as exc:
+                    conflicts.append((task, exc.message))
+        if conflicts and on_conflict == "refuse":
+            named = ", ".join(f"{t.id} ({why})" for t, why in conflicts[:10])
+            more = f" and {len(conflicts) - 10} more" if len(conflicts) > 10 else ""
+            raise FleetError(f"the new model cannot serve open tasks: {named}{more}; cancel "
+                             "them, or upload with on_conflict=fail to fail them",
+                             ("model",), code="conflict")
+        events = [Event(EventType.TASK_FAILED, now, task=t.id,
+                        reason=f"the new model cannot serve it ({why})")
+                  for t, why in conflicts]
+        events.append(Event(EventType.MODEL_CHANGED, now, reason=label or "model changed",
+                            data={"model_id": model_id, "tasks": len(scn.tasks),
+                                  "features": len(scn.features)}))
+        self.use_model(model)  # (the events' decisions are the new model's)
+        return self._run(events, now)
 
     def use_model(self, model: Allocator) -> None:
         """Swap the model without an event (replaying a ``model_changed`` event)."""

@@ -6,6 +6,11 @@ paths (404) and methods (405) included. Bodies are bounded before they are
 read: :data:`MAX_BODY`, and :data:`~socm.service.routers.model.MAX_UPLOAD` for
 ``PUT /model`` (our own middleware: FastAPI's ``max_body_size`` answers 413 in
 plain text, outside the error contract).
+
+Stopping (SIGTERM or SIGINT to the server) ends the event streams at once:
+``app.state.stopping`` is set from the signal, before the server (uvicorn) waits
+for the open connections to close, which the streams would otherwise hold for
+its whole graceful-shutdown timeout.
 """
 
 from __future__ import annotations
@@ -14,10 +19,11 @@ import asyncio
 import contextlib
 import gc
 import logging
+import signal
 import threading
 import types
 import typing
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Protocol
 
@@ -36,6 +42,7 @@ from .errors import from_pydantic
 from .routers import caller, events, model, planner, robots, tasks, vda
 from .schemas import ErrorOut
 from .store import FleetStore
+from .streams import StreamLimits, Streams
 
 __all__ = ["MAX_BODY", "create_app"]
 
@@ -54,16 +61,26 @@ PAGE_HEADERS = {"Content-Security-Policy": "default-src 'self'; img-src 'self' d
                                            "frame-ancestors 'none'; base-uri 'none'",
                 "X-Content-Type-Options": "nosniff", "Referrer-Policy": "no-referrer",
                 "Cache-Control": "no-cache"}
+APIDOCS = Path(__file__).parent / "apidocs"
+# Swagger UI sets style attributes, so styles may be inline; scripts are its own only.
+DOCS_HEADERS = {**PAGE_HEADERS, "Content-Security-Policy": (
+    "default-src 'self'; img-src 'self' data:; style-src 'self' 'unsafe-inline'; "
+    "frame-ancestors 'none'; base-uri 'none'; form-action 'none'")}
 STATUS = {"not_found": 404, "conflict": 409, "unauthorized": 401, "forbidden": 403,
-          "too_large": 413, "unavailable": 503, "method_not_allowed": 405}
+          "too_large": 413, "unavailable": 503, "method_not_allowed": 405,
+          "too_many_requests": 429}
 
 
 def create_app(store: FleetStore, sweep_every: float | None = None,
-               transports: Sequence[Transport] = ()) -> FastAPI:
+               transports: Sequence[Transport] = (), *,
+               stream_limits: StreamLimits | None = None,
+               close_store: bool = False) -> FastAPI:
     """The service over an opened ``store``; a background thread sweeps every
     ``sweep_every`` seconds (default: a quarter of the heartbeat timeout, at most 1 s);
     ``transports`` (robots that speak another protocol, e.g. VDA 5050 over MQTT) run as
-    tasks of the app's lifespan."""
+    tasks of the app's lifespan. The event streams are held to ``stream_limits``
+    (:mod:`.streams`' defaults when not given). With ``close_store``, the store is closed
+    (SQLite's log checkpointed) when the app's lifespan ends."""
     period = sweep_every or min(1.0, store.heartbeat_timeout / 4)
 
     @contextlib.asynccontextmanager
@@ -80,7 +97,8 @@ def create_app(store: FleetStore, sweep_every: float | None = None,
         sweeper.start()
         running = [asyncio.create_task(t.run(app.state.stopping)) for t in transports]
         try:
-            yield
+            with _stop_on_signals(app.state.stopping):
+                yield
         finally:
             app.state.stopping.set()
             done.set()
@@ -88,13 +106,17 @@ def create_app(store: FleetStore, sweep_every: float | None = None,
                 job.cancel()
             await asyncio.gather(*running, return_exceptions=True)
             sweeper.join(timeout=5)
+            if close_store:
+                store.close()
 
     app = FastAPI(title="socm fleet service", version=__version__, lifespan=lifespan,
+                  docs_url=None, redoc_url=None,  # (FastAPI's load scripts from a CDN)
                   dependencies=[Depends(_known_query)],
                   description="Task allocation for a live fleet of heterogeneous robots "
                               "with a Self-Organizing Contextual Map.")
     app.state.store = store
     app.state.stopping = asyncio.Event()
+    app.state.streams = Streams(stream_limits)
     app.state.transports = list(transports)
     for router in (robots.router, tasks.router, events.router, model.router, planner.router,
                    vda.router, caller.router):
@@ -112,6 +134,18 @@ def create_app(store: FleetStore, sweep_every: float | None = None,
 
     app.mount("/dashboard", _Assets(directory=DASHBOARD), name="dashboard")
 
+    @app.get("/docs", include_in_schema=False)
+    async def api_docs() -> FileResponse:
+        """The API's docs: Swagger UI from the installed ``swagger-ui-py``."""
+        return FileResponse(APIDOCS / "index.html", headers=DOCS_HEADERS)
+
+    @app.get("/docs/init.js", include_in_schema=False)
+    async def api_docs_script() -> FileResponse:
+        return FileResponse(APIDOCS / "init.js", headers=DOCS_HEADERS)
+
+    app.mount("/docs/assets", _Assets(directory=_swagger_ui(), headers=DOCS_HEADERS),
+              name="api-docs")
+
     app.add_exception_handler(InputError, _input_error)
     app.add_exception_handler(RequestValidationError, _validation_error)
     app.add_exception_handler(HTTPException, _http_error)
@@ -122,10 +156,21 @@ def create_app(store: FleetStore, sweep_every: float | None = None,
 class _Assets(StaticFiles):
     """The page's files, with the page's headers (index.html is reachable here too)."""
 
+    def __init__(self, *, directory: Path, headers: dict[str, str] = PAGE_HEADERS):
+        super().__init__(directory=directory)
+        self.headers = headers
+
     def file_response(self, *args, **kwargs):
         response = super().file_response(*args, **kwargs)
-        response.headers.update(PAGE_HEADERS)
+        response.headers.update(self.headers)
         return response
+
+
+def _swagger_ui() -> Path:
+    """Swagger UI's files, as ``swagger-ui-py`` installs them."""
+    import swagger_ui
+
+    return Path(swagger_ui.__file__).parent / "static"
 
 
 def _query_names(route: APIRoute) -> dict[str, bool]:
@@ -165,6 +210,36 @@ async def _known_query(request: HTTPConnection) -> None:
                 raise InputError("a query parameter given more than once: it takes one "
                                  "value", ("query", key), code="invalid_input")
             seen.add(key)
+
+
+@contextlib.contextmanager
+def _stop_on_signals(stopping: asyncio.Event) -> Iterator[None]:
+    """Set ``stopping`` at SIGTERM or SIGINT, then run the handler the server set for it
+    (uvicorn's, which starts its shutdown). Only in the main thread, where signals are
+    handled, and only over a handler that is Python code (a server's)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield  # (a test client runs the app in a thread of its own)
+        return
+    loop = asyncio.get_running_loop()
+    chained = {}
+    for signum in (signal.SIGTERM, signal.SIGINT):
+        handler = signal.getsignal(signum)
+        if not callable(handler):
+            continue
+
+        def stop(signum, frame, handler=handler) -> None:
+            with contextlib.suppress(RuntimeError):  # the loop is closed: nothing to stop
+                loop.call_soon_threadsafe(stopping.set)
+            handler(signum, frame)
+
+        chained[signum] = (stop, handler)
+        signal.signal(signum, stop)
+    try:
+        yield
+    finally:
+        for signum, (stop, handler) in chained.items():
+            if signal.getsignal(signum) is stop:  # (not replaced since)
+                signal.signal(signum, handler)
 
 
 def _sweep(store: FleetStore, period: float, done: threading.Event) -> None:

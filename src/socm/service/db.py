@@ -5,10 +5,10 @@ the order it was committed (``seq``); a process rebuilds its fleet by
 replaying it. Beside it: ``requests`` (a task's ``request_id``, so a retry
 finds a task the fleet no longer holds in memory), ``heartbeats`` (a robot's
 last report, which needs no event when nothing else changed), ``tokens``
-(hashes only), ``models`` (the model files served, newest last) and
-``transports`` (what a transport's leading process sees, such as the VDA 5050
-vehicles, for any process to answer). The engines that reach them are each
-backend's dialect's
+(hashes only, and a short prefix to name a token by; revoked ones stay listed),
+``models`` (the model files served, newest last) and ``transports`` (what a
+transport's leading process sees, such as the VDA 5050 vehicles, for any process
+to answer). The engines that reach them are each backend's dialect's
 (:mod:`socm.service.store.dialect`).
 """
 
@@ -54,6 +54,10 @@ tokens = sa.Table(
     sa.Column("robot", sa.String(200)),
     sa.Column("name", sa.String(200), nullable=False),
     sa.Column("created", sa.Float, nullable=False),
+    sa.Column("prefix", sa.String(16)),  # the token's first characters (none before 0004)
+    sa.Column("expires", sa.Float),  # no use at or after (unix seconds; none: never)
+    sa.Column("revoked", sa.Float),  # when it was revoked (none: it was not)
+    sa.Column("last_used", sa.Float),  # about when it was last used (to the minute)
 )
 models = sa.Table(
     "models", metadata,

@@ -1,17 +1,25 @@
-"""What endpoints depend on: the store and the caller."""
+"""What endpoints depend on: the store, the caller, and the names in their paths.
+
+A robot's name or a task's id in a URL path goes through the same name rule as
+the names in bodies and files (:func:`socm.core.names.clean_name`): normal form
+C, surrounding whitespace trimmed, controls and invisible characters refused.
+So ``/robots/Caf%C3%A9`` and its decomposed spelling, or a trailing ``%20``,
+reach the robot registered as ``Café``.
+"""
 
 from __future__ import annotations
 
 from typing import Annotated
 
-from fastapi import Depends, Request
+from fastapi import Depends, Path, Request
 from fastapi.responses import JSONResponse
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 
+from ..core.names import clean_name
 from .auth import Principal
 from .store import FleetStore
 
-__all__ = ["SEQ_HEADER", "Caller", "Store", "respond"]
+__all__ = ["SEQ_HEADER", "Caller", "RobotName", "Store", "TaskId", "respond"]
 
 _bearer = HTTPBearer(auto_error=False, description="a token from `socm token create`")
 
@@ -32,6 +40,20 @@ async def _caller(request: Request, credentials: Annotated[
 Store = Annotated[FleetStore, Depends(_store)]
 #: Any valid token (a viewer or more, or a robot); endpoints ask for more themselves.
 Caller = Annotated[Principal, Depends(_caller)]
+
+
+async def _robot_name(name: Annotated[str, Path(description="a robot's name")]) -> str:
+    return clean_name(name, "a robot name", ("path", "name"))
+
+
+async def _task_id(task_id: Annotated[str, Path(description="a task's id")]) -> str:
+    return clean_name(task_id, "a task id", ("path", "task_id"))
+
+
+#: The ``{name}`` of a path, as the name rule reads it.
+RobotName = Annotated[str, Depends(_robot_name)]
+#: The ``{task_id}`` of a path, as the name rule reads it.
+TaskId = Annotated[str, Depends(_task_id)]
 
 
 #: The header of a list: the ``seq`` of the last event the list reflects, so a client

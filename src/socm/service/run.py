@@ -21,6 +21,7 @@ from ..core.errors import InputError
 from .app import create_app
 from .settings import Settings
 from .store import FleetStore
+from .store.locking import Unavailable
 
 __all__ = ["app_from_env", "open_store", "serve"]
 
@@ -31,7 +32,12 @@ def open_store(settings: Settings, say: Callable[[str], None] = print) -> FleetS
     store = FleetStore(settings.db, settings.heartbeat_timeout, speed=settings.speed)
     model_file = settings.model
     data = model_file.read_bytes() if model_file is not None else None
-    token = store.open(data, label=model_file.name if model_file else "")
+    try:
+        token = store.open(data, label=model_file.name if model_file else "")
+    except Unavailable as exc:  # (say which database: a read-only one is refused here)
+        url = store.dialect.url
+        shown = settings.db if url.password is None else url.render_as_string()  # (***)
+        raise Unavailable(f"{shown}: {exc.message}", ("--db",)) from None
     if data is not None and store.model_sha256() != hashlib.sha256(data).hexdigest():
         say(f"socm: the database already serves model {store.model_id}; {model_file} is "
             "not loaded (PUT /model replaces the model)")
@@ -80,8 +86,11 @@ def serve(settings: Settings, say: Callable[[str], None] = print) -> None:
         say(f"socm: VDA 5050 {settings.vda_version} vehicles over {settings.mqtt} "
             f"(interface {settings.vda_interface})")
     if settings.workers == 1:
-        uvicorn.run(create_app(store, transports=running), **options)
-        store.close()
+        try:
+            uvicorn.run(create_app(store, transports=running,
+                                   stream_limits=settings.stream_limits()), **options)
+        finally:  # (uvicorn raises the signal that stopped it again, once it has stopped)
+            store.close()  # SQLite's log checkpointed into the file, and removed
         return
     store.close()  # each worker opens its own, migrated and seeded: no model file to read
     for name, value in settings.model_copy(update={"model": None}).environ().items():
@@ -98,4 +107,5 @@ def app_from_env() -> FastAPI:
     --workers N``, or one started by hand."""
     settings = Settings.load()
     store = open_store(settings)
-    return create_app(store, transports=transports(settings, store))
+    return create_app(store, transports=transports(settings, store),
+                      stream_limits=settings.stream_limits(), close_store=True)

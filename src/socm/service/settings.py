@@ -16,6 +16,7 @@ from pydantic_core import PydanticCustomError
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 from ..planners import PLANNERS, live_planners
+from . import streams
 from .errors import from_pydantic
 
 __all__ = ["PREFIX", "Settings"]
@@ -51,6 +52,22 @@ class Settings(BaseSettings):
     vda_version: Literal["2.0.0", "2.1.0"] = Field("2.0.0", description="VDA 5050's version")
     vda_capabilities: Path | None = Field(None, description="rules that onboard a vehicle no "
                                                             "robot is by its factsheet")
+    stream_auth_timeout: float = Field(streams.AUTH_TIMEOUT, gt=0, le=3600,
+                                       allow_inf_nan=False,
+                                       description="seconds a WebSocket on /events has to "
+                                                   "present its token")
+    max_unauthenticated_sockets: int = Field(streams.MAX_UNAUTHENTICATED, ge=1, le=100_000,
+                                             description="WebSockets waiting for their "
+                                                         "token at once")
+    max_streams_per_token: int = Field(streams.MAX_PER_TOKEN, ge=1, le=100_000,
+                                       description="open event streams of one token")
+    max_streams: int = Field(streams.MAX_STREAMS, ge=1, le=100_000,
+                             description="open event streams in all")
+
+    def stream_limits(self) -> streams.StreamLimits:
+        """The bounds on this process's event streams."""
+        return streams.StreamLimits(self.stream_auth_timeout, self.max_unauthenticated_sockets,
+                                    self.max_streams_per_token, self.max_streams)
 
     @field_validator("planner")
     @classmethod

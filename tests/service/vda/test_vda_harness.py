@@ -220,7 +220,7 @@ async def test_an_order_of_two_nodes_an_edge_and_an_action_is_executed(
     # the action ran about as long as asked (the adapter ticks at 5 Hz), by the AGV's clock
     ran = (datetime.fromisoformat(done["timestamp"])
            - datetime.fromisoformat(running.payload["timestamp"])).total_seconds()
-    assert 0.6 <= ran <= 2.0
+    assert 0.55 <= ran <= 2.0  # (timestamps in whole milliseconds, ticks of 0.2 s)
 
 
 @pytest.mark.parametrize("while_", ["driving", "an action runs"])

@@ -332,3 +332,27 @@ def test_rules_onboard_an_unknown_vehicle_from_its_factsheet(vda):
     # its last state applied at once: it is there, and it can be given work
     assert (robot.status, robot.location, robot.actions) == (
         "idle", {"x": 1.0, "y": 2.0}, ("pick", "noop"))
+
+
+def test_a_driving_vehicle_s_small_moves_are_heartbeats_and_where_it_stops_is_exact(vda):
+    version, store = vda.config.version, vda.store
+
+    def at(header: int, x: float, driving: bool, charge: float = 90.0) -> bytes:
+        return state("agv2", header, version, driving=driving,
+                     batteryState={"batteryCharge": charge, "charging": False},
+                     agvPosition={"x": x, "y": 2.0, "theta": 0.0, "mapId": "hall",
+                                  "positionInitialized": True})
+
+    run(vda.handle(topic("agv2", "state"), at(0, 1.0, False)))
+    before = len(store.events_after(0))
+    for i in range(1, 40):  # 1 cm a state, the battery draining by 0.01 %
+        run(vda.handle(topic("agv2", "state"), at(i, 1.0 + i / 100, True, 90.0 - i / 100)))
+    events = store.events_after(0)[before:]
+    assert len(events) == 0  # 39 cm and 0.39 %: no change worth an event
+    robot = store.fleet.robots["Robot #2"]
+    assert (robot.location, robot.battery) == ({"x": 1.0, "y": 2.0}, 0.9)
+    run(vda.handle(topic("agv2", "state"), at(40, 1.6, True)))  # 60 cm: an event
+    assert store.fleet.robots["Robot #2"].location == {"x": 1.6, "y": 2.0}
+    run(vda.handle(topic("agv2", "state"), at(41, 1.63, False)))  # stopped: exact
+    assert store.fleet.robots["Robot #2"].location == {"x": 1.63, "y": 2.0}
+    assert len(store.events_after(0)) - before == 2

@@ -4,10 +4,11 @@ from __future__ import annotations
 
 from fastapi import APIRouter
 
+from ..bodies import JsonRoute
 from ..deps import Caller, respond
 from ..schemas import CallerOut
 
-router = APIRouter(tags=["tokens"])
+router = APIRouter(tags=["tokens"], route_class=JsonRoute)
 
 
 @router.get("/me", response_model=CallerOut)

@@ -3,16 +3,18 @@
 from __future__ import annotations
 
 import asyncio
+from typing import Annotated, Literal
 
 import numpy as np
-from fastapi import APIRouter, Request
+from fastapi import APIRouter, Query, Request
 
 from ...fleet import FleetError
 from ...io.modelfile import read_model_bytes
+from ..bodies import JsonRoute
 from ..deps import Caller, Store, respond
 from ..schemas import AllocationOut, ModelOut, QueryIn
 
-router = APIRouter(prefix="/model", tags=["model"])
+router = APIRouter(prefix="/model", tags=["model"], route_class=JsonRoute)
 #: Largest model file PUT /model takes (compressed; see socm.io.modelfile for unpacked).
 MAX_UPLOAD = 256 * 1024 * 1024
 
@@ -49,7 +51,11 @@ async def get_model(store: Store, who: Caller):
             openapi_extra={"requestBody": {"required": True, "content": {
                 "application/octet-stream": {"schema": {"type": "string",
                                                         "format": "binary"}}}}})
-async def put_model(request: Request, store: Store, who: Caller):
+async def put_model(request: Request, store: Store, who: Caller,
+                    on_conflict: Annotated[Literal["refuse", "fail"], Query(
+                        description="open tasks the new model cannot serve (a learned "
+                                    "task it lacks): refuse the model (409, naming them) "
+                                    "or fail them")] = "refuse"):
     """Upload a model file (the bytes ``socm train`` wrote); it is validated, and the
     fleet switches to it at once. Tasks in flight keep their assignments."""
     who.require("admin", "replacing the model")
@@ -57,7 +63,7 @@ async def put_model(request: Request, store: Store, who: Caller):
     label = f"uploaded by {who.name}"
     # checked apart from the event loop: a large model takes seconds to read
     model = await asyncio.to_thread(read_model_bytes, data, label)
-    await store.run(store.switch_model, data, label, model)
+    await store.run(store.switch_model, data, label, model, on_conflict)
     return respond(await store.run(store.read, lambda fleet, now: describe(
         fleet.live_model(), store.model_id)))
 

@@ -5,10 +5,11 @@ from __future__ import annotations
 from fastapi import APIRouter
 
 from ...planners import live_planners
+from ..bodies import JsonRoute
 from ..deps import Caller, Store, respond
 from ..schemas import PlannerIn, PlannerOut
 
-router = APIRouter(prefix="/planner", tags=["planner"])
+router = APIRouter(prefix="/planner", tags=["planner"], route_class=JsonRoute)
 
 
 def _planner(fleet) -> dict:

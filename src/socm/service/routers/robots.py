@@ -4,11 +4,12 @@ from __future__ import annotations
 
 from fastapi import APIRouter, Response, status
 
-from ..deps import Caller, Store, respond
+from ..bodies import JsonRoute
+from ..deps import Caller, RobotName, Store, respond
 from ..schemas import RobotIn, RobotOut, RobotStateIn, VehicleOut, robot_out
 from . import vda
 
-router = APIRouter(prefix="/robots", tags=["robots"])
+router = APIRouter(prefix="/robots", tags=["robots"], route_class=JsonRoute)
 
 
 def _robot(fleet, name: str, now: float) -> dict:
@@ -42,19 +43,19 @@ async def register_robot(body: RobotIn, store: Store, who: Caller):
 
 
 @router.get("/{name:path}", response_model=RobotOut)
-async def get_robot(name: str, store: Store, who: Caller):
+async def get_robot(name: RobotName, store: Store, who: Caller):
     return respond(await store.run(store.read, lambda fleet, now: _robot(fleet, name, now)))
 
 
 @router.delete("/{name:path}", status_code=status.HTTP_204_NO_CONTENT)
-async def remove_robot(name: str, store: Store, who: Caller):
+async def remove_robot(name: RobotName, store: Store, who: Caller):
     who.require("admin", "removing a robot")
     await store.run(store.write, lambda fleet, now: (None, fleet.remove_robot(name, now)))
     return Response(status_code=status.HTTP_204_NO_CONTENT)
 
 
 @router.put("/{name:path}/state", response_model=RobotOut)
-async def report_state(name: str, body: RobotStateIn, store: Store, who: Caller):
+async def report_state(name: RobotName, body: RobotStateIn, store: Store, who: Caller):
     """A robot's report, and its heartbeat: send one at least every heartbeat timeout."""
     if not who.is_robot(name):
         who.require("admin", f"reporting the state of robot '{name}'")

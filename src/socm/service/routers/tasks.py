@@ -6,10 +6,11 @@ from typing import Annotated
 
 from fastapi import APIRouter, Query, status
 
-from ..deps import Caller, Store, respond
+from ..bodies import JsonRoute
+from ..deps import Caller, Store, TaskId, respond
 from ..schemas import FailIn, TaskIn, TaskOut, TaskStatus, task_out
 
-router = APIRouter(prefix="/tasks", tags=["tasks"])
+router = APIRouter(prefix="/tasks", tags=["tasks"], route_class=JsonRoute)
 MAX_LIST = 1000
 
 
@@ -18,7 +19,10 @@ MAX_LIST = 1000
                                                                "request with this request_id"}})
 async def submit_task(body: TaskIn, store: Store, who: Caller):
     """A new task, dispatched at once when a suitable robot is free. Repeating a
-    ``request_id`` returns the first task (200) and creates nothing."""
+    ``request_id`` with the same body returns the first task (200) and creates nothing;
+    with another query, policy, priority, labels, start, place, duration or action it is
+    a 409 ``conflict`` naming the id (the first task may have long ended: it is compared
+    as its submission was logged)."""
     who.require("operator", "submitting a task")
     query = body.query()
     start = body.unix_millis_earliest_start_time
@@ -61,7 +65,7 @@ async def list_tasks(store: Store, who: Caller,
 
 
 @router.get("/{task_id}", response_model=TaskOut)
-async def get_task(task_id: str, store: Store, who: Caller):
+async def get_task(task_id: TaskId, store: Store, who: Caller):
     return respond(await store.run(store.read, lambda fleet, now: task_out(fleet.task(task_id))))
 
 
@@ -78,26 +82,26 @@ async def _progress(store: Store, who, task_id: str, verb: str, step):
 
 
 @router.post("/{task_id}/start", response_model=TaskOut)
-async def start_task(task_id: str, store: Store, who: Caller):
+async def start_task(task_id: TaskId, store: Store, who: Caller):
     return await _progress(store, who, task_id, "started",
                      lambda fleet, now: fleet.start(task_id, now, by=who.name))
 
 
 @router.post("/{task_id}/complete", response_model=TaskOut)
-async def complete_task(task_id: str, store: Store, who: Caller):
+async def complete_task(task_id: TaskId, store: Store, who: Caller):
     return await _progress(store, who, task_id, "completed",
                      lambda fleet, now: fleet.complete(task_id, now, by=who.name))
 
 
 @router.post("/{task_id}/fail", response_model=TaskOut)
-async def fail_task(task_id: str, store: Store, who: Caller, body: FailIn | None = None):
+async def fail_task(task_id: TaskId, store: Store, who: Caller, body: FailIn | None = None):
     reason = body.reason if body else ""
     return await _progress(store, who, task_id, "failed",
                      lambda fleet, now: fleet.fail(task_id, now, reason, by=who.name))
 
 
 @router.post("/{task_id}/cancel", response_model=TaskOut)
-async def cancel_task(task_id: str, store: Store, who: Caller):
+async def cancel_task(task_id: TaskId, store: Store, who: Caller):
     who.require("operator", "cancelling a task")
 
     def command(fleet, now):

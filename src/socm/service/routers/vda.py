@@ -8,10 +8,11 @@ from typing import Any
 
 from fastapi import APIRouter
 
+from ..bodies import JsonRoute
 from ..deps import Caller, Store, respond
 from ..schemas import VdaOut
 
-router = APIRouter(prefix="/vda", tags=["vda"])
+router = APIRouter(prefix="/vda", tags=["vda"], route_class=JsonRoute)
 #: Seconds after which what the leader wrote is old: no process leads the session.
 FRESH = 5.0
 

@@ -24,6 +24,7 @@ between SQLite and PostgreSQL, chosen once from the URL).
 from __future__ import annotations
 
 import contextlib
+import logging
 import threading
 import time
 from collections.abc import Callable, Iterator
@@ -33,7 +34,8 @@ import sqlalchemy as sa
 
 from ...core.allocation import Allocator
 from ...core.errors import InputError
-from ...fleet import Event, Fleet, TaskState
+from ...core.names import clean_name, unknown
+from ...fleet import Event, EventType, Fleet, TaskState
 from ...io.modelfile import read_model_bytes
 from .. import db
 from ..auth import Principal
@@ -44,9 +46,9 @@ from .dialect import dialect_for
 from .events import EventLog
 from .locking import Guard, Unavailable, WriteLock
 from .telemetry import Heartbeats
-from .tokens import Tokens
+from .tokens import MAX_LIFETIME, Tokens
 
-__all__ = ["FleetStore", "Unavailable"]
+__all__ = ["FleetStore", "SteadyClock", "Unavailable"]
 
 T = TypeVar("T")
 #: Ended tasks a process holds in memory, the latest ended; older ones are read back
@@ -59,18 +61,20 @@ class FleetStore:
     """A fleet whose every change is committed to ``url`` before it is acknowledged."""
 
     def __init__(self, url: str, heartbeat_timeout: float = 30.0,
-                 clock: Callable[[], float] = time.time, *, speed: float = 1.0):
+                 clock: Callable[[], float] | None = None, *, speed: float = 1.0):
         self.url = url
         self.heartbeat_timeout = heartbeat_timeout
         self.speed = speed
-        self.clock = clock
+        # (silences are measured on it: a steady clock unless a test gives its own)
+        self.clock: Callable[[], float] = clock if clock is not None else SteadyClock()
         self.dialect = dialect_for(url)
         self.write_engine, self.read_engine = self.dialect.engines()
         self._fleet: Fleet | None = None  # loaded by open
         self.model_id: int | None = None  # of the model the fleet allocates with
         self.committed = 0  # writes with events this process committed (the streams watch)
         self.log = EventLog(self.dialect)
-        self.tokens = Tokens()
+        # (expiry is the wall clock's: a date, whatever the clock did since the start)
+        self.tokens = Tokens(clock if clock is not None else time.time)
         self.heartbeats = Heartbeats(self.dialect)
         self._lock = WriteLock(self.write_engine, self.dialect)
         mutex = threading.RLock()
@@ -92,6 +96,9 @@ class FleetStore:
         new admin token when the database had none (to be shown once), else ``None``."""
         with self._exclusive, self._lock.transaction() as conn:
             upgrade(conn)
+            # a write that changes nothing: a database that cannot be written is refused
+            # now, not at the first request
+            conn.execute(sa.text("UPDATE alembic_version SET version_num = version_num"))
             if _empty(conn, db.models):
                 if model_bytes is None:
                     raise InputError("a new database needs a model file to serve",
@@ -99,7 +106,7 @@ class FleetStore:
                 self._seed(conn, model_bytes, label)
             token = None
             if _empty(conn, db.tokens):
-                token = self.tokens.insert(conn, "admin", None, "admin", self.clock())
+                token = self.tokens.insert(conn, "admin", None, "admin", self.tokens.clock())
         self._rebuild(grace=True)
         return token
 
@@ -128,8 +135,12 @@ class FleetStore:
 
     def close(self) -> None:
         self._runner.close()
-        if self._fleet is not None:
-            self.flush_heartbeats()
+        try:
+            if self._fleet is not None:
+                self.flush_heartbeats()
+            self.flush_token_uses()
+        except InputError as exc:  # the database gone: what was pending cannot be kept
+            logging.getLogger("socm.service").warning("closing: %s", exc)
         self.write_engine.dispose()
         self.read_engine.dispose()
 
@@ -192,17 +203,25 @@ class FleetStore:
         with self._exclusive:
             self.heartbeats.flush(self._lock.transaction)
 
+    def flush_token_uses(self) -> None:
+        """Write when tokens were last used, as :meth:`Tokens.known` kept it in memory (at
+        most once a minute per token)."""
+        with self._exclusive:
+            self.tokens.flush(self._lock.transaction)
+
     def sweep(self) -> list[Event]:
         """Robots silent too long go offline, due tasks go out: :meth:`Fleet.sweep`,
-        after reading every robot's last heartbeat (another process may have had it)."""
+        after reading every robot's last heartbeat (another process may have had it).
+        The heartbeats and tokens' last uses kept in memory are written first."""
         def command(fleet: Fleet, now: float) -> tuple[list[Event], list[Event]]:
             events = fleet.sweep(now)
             return events, events
 
         with self._exclusive:
             self.flush_heartbeats()
+            self.flush_token_uses()
             with self.read_engine.connect() as conn:
-                self.heartbeats.refresh(conn, self.fleet.robots)
+                self.heartbeats.refresh(conn, self.fleet.robots, self.clock())
             return self.write(command)
 
     def save_transport(self, name: str, data: dict[str, Any]) -> None:
@@ -237,35 +256,115 @@ class FleetStore:
             return [event_out(e) for e in self.log.read(conn, seq, task, limit)]
 
     # -- models and tokens -----------------------------------------------------------------
-    def switch_model(self, data: bytes, label: str, model: Allocator | None = None) -> dict:
+    def switch_model(self, data: bytes, label: str, model: Allocator | None = None,
+                     on_conflict: str = "refuse") -> dict:
         """Store the model file ``data`` and allocate with it from now on; ``model`` is
         ``data`` read and validated (:func:`~socm.io.modelfile.read_model_bytes`), read
-        here when not given."""
+        here when not given. ``on_conflict``: :meth:`Fleet.switch_model`'s."""
         if model is None:
             model = read_model_bytes(data, label or "the uploaded model")
 
         def command(fleet: Fleet, now: float) -> tuple[dict, list[Event]]:
             # the row is written in this transaction: no event names a model not stored
             model_id = models.insert(self._lock.conn, data, label, now)
-            events = fleet.switch_model(model, now, label or "model uploaded", model_id)
+            events = fleet.switch_model(model, now, label or "model uploaded", model_id,
+                                        on_conflict)
             self.model_id = model_id
             return {"model_id": model_id}, events
 
         return self.write(command)
 
     def known_principal(self, token: str | None) -> Principal | None:
-        """Who holds ``token``, among the tokens already read (``None``: look further)."""
+        """Who holds ``token``, among the tokens read in the last half second (``None``:
+        look further, with :meth:`principal`); no I/O, every request asks."""
         return self.tokens.known(token)
 
     def principal(self, token: str | None) -> Principal:
-        """Who holds ``token``; unknown tokens are looked up once more in the database
-        (``socm token create`` may have just made one)."""
+        """Who holds ``token``, reading the tokens again when this process's copy is
+        older than half a second or does not know it (``socm token create`` may have
+        just made one); a revoked or expired token is refused."""
         return self.tokens.principal(token, self._reading)
 
-    def create_token(self, role: str, robot: str | None = None, name: str = "") -> str:
+    def check_database(self, create: bool = False) -> None:
+        """Refuse (at ``db``) a database that is not there: a missing file or
+        directory, or (unless it is to be ``create``-d) one that holds no fleet's tables.
+        Nothing is created or written."""
+        missing = self.dialect.missing(create)
+        if missing is not None:
+            raise InputError(missing, ("db",), code="file_not_found")
+        if create:
+            return
+        try:
+            with self.read_engine.connect() as conn:
+                tables = set(sa.inspect(conn).get_table_names())
+        except sa.exc.DBAPIError as exc:
+            reason = str(getattr(exc, "orig", exc)).strip().splitlines() or [type(exc).__name__]
+            raise InputError(f"cannot open the database: {reason[0]}", ("db",),
+                             code="unreachable") from None
+        if not {"events", "tokens"} <= tables:
+            raise InputError("the database holds no socm fleet: socm serve MODEL --db URL "
+                             "makes one (a mistyped --db?)", ("db",), code="not_found")
+
+    def create_token(self, role: str, robot: str | None = None, name: str = "",
+                     expires: float | None = None) -> str:
+        """A new token of ``role`` held by ``name`` (default: the robot, or the role),
+        for ``robot`` (a robot token: a robot of the fleet, by the name rule), usable for
+        ``expires`` seconds (``None``: until revoked). Migrates the database first."""
+        if (robot is None) == (role == "robot"):
+            raise InputError("a robot token names its robot, and only a robot token does",
+                             ("robot",), code="invalid_input")
+        holder = clean_name(name, "a token's holder", ("name",)) if name else ""
+        if robot is not None:
+            robot = clean_name(robot, "a robot name", ("robot",))
+        if expires is not None and not 0 < expires <= MAX_LIFETIME:
+            raise InputError(f"a token's lifetime must be in (0, {MAX_LIFETIME:g}] seconds, "
+                             f"got {expires!r}", ("expires",), code="out_of_range")
+        if robot is not None:
+            self._require_robot(robot)  # (before anything is written)
+        self.migrate()
+        with self._exclusive, self._lock.transaction() as conn:
+            now = self.tokens.clock()
+            return self.tokens.insert(conn, role, robot, holder or robot or role, now,
+                                      None if expires is None else now + expires)
+
+    def list_tokens(self) -> list[dict[str, Any]]:
+        """Every token, oldest first: holder, role, robot, prefix, times and state; never
+        a token nor its hash (:meth:`Tokens.listed`)."""
+        self.migrate()
+        with self._reading() as conn:
+            return self.tokens.listed(conn, self.tokens.clock())
+
+    def revoke_tokens(self, which: str, every: bool = False) -> list[dict[str, Any]]:
+        """Revoke the token ``which`` names (a prefix, the token, or its holder's name;
+        a name several hold needs ``every``): every process refuses it within a second
+        (:meth:`Tokens.revoke`). Returns those revoked."""
+        self.migrate()
+        with self._exclusive, self._lock.transaction() as conn:
+            return self.tokens.revoke(conn, which, self.tokens.clock(), every)
+
+    def migrate(self) -> None:
+        """Bring the database's schema to the newest."""
         with self._exclusive, self._lock.transaction() as conn:
             upgrade(conn)
-            return self.tokens.insert(conn, role, robot, name or (robot or role), self.clock())
+
+    def _require_robot(self, robot: str) -> None:
+        """Refuse a robot the fleet does not hold (read from the log when not loaded)."""
+        if self._fleet is None:
+            if self.dialect.missing(create=False) is None:  # (connecting makes a file)
+                with self.read_engine.connect() as conn:
+                    seeded = (sa.inspect(conn).has_table("models")
+                              and not _empty(conn, db.models))
+            else:
+                seeded = False
+            if not seeded:
+                raise InputError(f"the database serves no fleet yet, so no robot "
+                                 f"'{robot}': socm serve MODEL --db URL seeds it",
+                                 ("robot",), code="unknown_robot")
+            self.migrate()
+            self._rebuild()
+        names = self.read(lambda fleet, now: list(fleet.robots))
+        if robot not in names:
+            raise unknown("robot", robot, names, ("robot",))
 
     # -- inside ----------------------------------------------------------------------------
     @contextlib.contextmanager
@@ -285,6 +384,11 @@ class FleetStore:
                 fleet.use_model(models.load(conn, model_id))
                 self.model_id = model_id
             fleet.apply(event)
+            robot = fleet.robots.get(event.robot or "")
+            if robot is not None and event.type in _HEARD and \
+                    not event.reason.startswith("stale"):
+                # heard now, on this process's clock (not the other process's stamp)
+                robot.last_report = max(self.clock(), robot.last_report)
 
     def _rebuild(self, grace: bool = False) -> None:
         """The fleet from the whole log (on opening, and after a failed write). With
@@ -297,11 +401,11 @@ class FleetStore:
             self.log.replay(conn, fleet)
             self.heartbeats.refresh(conn, fleet.robots)
         self._fleet = fleet
-        if grace:
+        if grace:  # (from now on this clock: a stamp of another clock may be ahead)
             now = self.clock()
             for robot in fleet.robots.values():
                 if robot.status != "offline":
-                    robot.last_report = max(robot.last_report, now)
+                    robot.last_report = now
 
     def _stored_task(self, task_id: str) -> TaskState:
         """A task the fleet no longer holds, from its events (by the index on ``task``)."""
@@ -312,6 +416,25 @@ class FleetStore:
         """The task a ``request_id`` made, for a task the fleet no longer holds. A
         submit asks, in its write transaction: the table is current."""
         return self.log.request_task(self._lock.conn, request_id)
+
+
+#: The events that are a robot heard from.
+_HEARD = frozenset({EventType.ROBOT_REPORTED, EventType.ROBOT_REGISTERED})
+
+
+class SteadyClock:
+    """The wall clock's time when the process started, advanced by a monotonic clock
+    since: a step of the system's clock (back or forward) does not move it, so the
+    silences measured on it (heartbeats) are true durations, and its readings, in
+    events for people, stay the wall clock's (off by any step made while it runs)."""
+
+    def __init__(self, wall: Callable[[], float] = time.time,
+                 steady: Callable[[], float] = time.monotonic):
+        self._steady = steady
+        self._offset = wall() - steady()
+
+    def __call__(self) -> float:
+        return self._offset + self._steady()
 
 
 def _empty(conn: sa.Connection, table: sa.Table) -> bool:

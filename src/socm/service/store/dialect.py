@@ -20,6 +20,7 @@ import functools
 import os
 import zlib
 from collections.abc import Callable, Sequence
+from pathlib import Path
 from typing import Any, TypeVar
 
 import sqlalchemy as sa
@@ -149,6 +150,11 @@ class Dialect(abc.ABC):
     def leadership(self, job: str) -> Leadership:
         """The lock of ``job`` (one process of the fleet does it at a time)."""
 
+    def missing(self, create: bool) -> str | None:
+        """What keeps the URL from naming a database, said before connecting (``create``:
+        one that would be made); ``None`` when a connection can tell."""
+        return None
+
 
 class SQLite(Dialect):
     """SQLite, in WAL mode. Its calls take tens of microseconds to a millisecond and
@@ -156,6 +162,10 @@ class SQLite(Dialect):
     on the event loop."""
 
     backend = "sqlite"
+
+    def __init__(self, url: sa.URL):
+        super().__init__(url)
+        self._file: tuple[int, int] | None = None  # (device, inode) at the first write
 
     def engines(self) -> tuple[sa.Engine, sa.Engine]:
         """WAL (readers never wait for the writer), ``synchronous=NORMAL`` (a commit
@@ -181,6 +191,26 @@ class SQLite(Dialect):
         # Through the driver: this runs before every write, and SQLAlchemy's execution
         # machinery costs ten times the statement.
         _driver(conn).execute("BEGIN IMMEDIATE")
+        self._same_file()
+
+    def _same_file(self) -> None:
+        """Refuse to write when the database's file was removed or replaced under the
+        open connections (which would go on writing to the old, unlinked one: every
+        acknowledged write lost at the next start). A ``stat``: microseconds."""
+        path = self.url.database or ""
+        if path in ("", ":memory:") or path.startswith("file:"):
+            return
+        try:
+            st = os.stat(path)
+            found: tuple[int, int] | None = (st.st_dev, st.st_ino)
+        except FileNotFoundError:
+            found = None
+        if self._file is None and found is not None:
+            self._file = found  # (the first write: the file it is)
+        elif found != self._file:
+            raise InputError(f"the database file {path} was removed or replaced while the "
+                             "service ran; nothing was changed (restart the service on the "
+                             "fleet's database file)", ("database",), code="unavailable")
 
     def insert(self, table: sa.Table) -> sqlite.Insert:
         return sqlite.insert(table)
@@ -203,6 +233,28 @@ class SQLite(Dialect):
     def leadership(self, job: str) -> Leadership:
         path = self.url.database or ""
         return _FileLeadership(f"{path}.{job}.lock" if path not in ("", ":memory:") else "")
+
+    def missing(self, create: bool) -> str | None:
+        """The file, or its directory, that is not there (SQLite would make the file on
+        connecting, and say only that it cannot open a file in a missing directory)."""
+        path = self.url.database or ""
+        if path in ("", ":memory:"):
+            return None if create else ("the database is in memory: it is new each time, "
+                                        "and gone with the process")
+        if path.startswith("file:"):  # a URI filename: SQLite reads it
+            return None
+        file = Path(path)
+        folder = file.parent
+        if file.is_dir():
+            return f"'{path}' is a directory, not a database file"
+        if not folder.exists():
+            return f"the directory '{folder}' does not exist"
+        if not folder.is_dir():
+            return f"'{folder}' is not a directory"
+        if not create and not file.exists():
+            return (f"no database at '{path}': socm serve MODEL --db URL makes one "
+                    f"(a mistyped --db?)")
+        return None
 
 
 class PostgreSQL(Dialect):

@@ -10,28 +10,37 @@ the last ``seq`` seen.
 from __future__ import annotations
 
 import asyncio
+import time
 from collections.abc import AsyncIterator
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
     from . import FleetStore
 
-__all__ = ["GLANCE", "KEEPALIVE", "POLL", "follow"]
+__all__ = ["GLANCE", "KEEPALIVE", "POLL", "RECHECK", "follow"]
 
 #: Seconds between looks at the log while nothing is new (GLANCE: at this process's
 #: own commits), and between keep-alives (an empty batch).
 POLL, GLANCE, KEEPALIVE = 0.05, 0.005, 15.0
+#: Seconds between looks at a follower's token (a revoked one ends its stream).
+RECHECK = 0.5
 
 
 async def follow(store: FleetStore, after: int, stopping: asyncio.Event, *,
-                 until_newest: bool = False, task: str | None = None
-                 ) -> AsyncIterator[list[dict[str, Any]]]:
+                 until_newest: bool = False, task: str | None = None,
+                 token: str | None = None) -> AsyncIterator[list[dict[str, Any]]]:
     """Batches of events after ``after`` (of one ``task``), as the service sends them:
     forever, or (``until_newest``) until the newest; an empty batch every
-    :data:`KEEPALIVE` seconds of quiet."""
+    :data:`KEEPALIVE` seconds of quiet. With ``token``, the follower's token is asked
+    after again every :data:`RECHECK` seconds: revoked or expired, it raises the
+    store's ``unauthorized`` error, and the stream ends."""
     quiet, seen = 0, None  # glances since the last event; what the counter said
     every, keepalive = round(POLL / GLANCE), round(KEEPALIVE / GLANCE)
+    checked = time.monotonic()
     while not stopping.is_set():
+        if token is not None and time.monotonic() - checked >= RECHECK:
+            checked = time.monotonic()
+            await store.run(store.principal, token)  # (cheap: tokens re-read at 2 Hz)
         if seen != store.committed or quiet % every == 0:
             seen = store.committed
             batch = await store.run(store.events_after, after, task=task)

@@ -15,7 +15,7 @@ import sqlalchemy as sa
 from ...core.errors import InputError
 from .dialect import Dialect
 
-__all__ = ["Guard", "Unavailable", "WriteLock"]
+__all__ = ["Guard", "Unavailable", "WriteLock", "read_only"]
 
 
 class Unavailable(InputError):
@@ -41,9 +41,20 @@ class Guard:
         if self.mutex is not None:
             self.mutex.release()
         if isinstance(exc, sa.exc.DBAPIError | sa.exc.TimeoutError):
-            raise Unavailable(f"the database did not answer "
-                              f"({type(getattr(exc, 'orig', exc)).__name__}); "
+            cause = getattr(exc, "orig", exc)
+            if read_only(cause):  # a retry would fail alike
+                raise Unavailable(f"the database is read-only ({cause}); nothing was "
+                                  "changed") from None
+            raise Unavailable(f"the database did not answer ({type(cause).__name__}); "
                               "nothing was changed; retry") from None
+
+
+def read_only(error: BaseException) -> bool:
+    """Is ``error`` (a driver's) a write refused by a read-only database: SQLite's
+    ``SQLITE_READONLY``, PostgreSQL's SQLSTATE 25006 (a read-only transaction, a hot
+    standby)?"""
+    return (getattr(error, "sqlstate", None) == "25006"
+            or "readonly database" in str(error) or "read-only" in str(error))
 
 
 class WriteLock:

@@ -32,6 +32,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
+import math
 import os
 import socket
 import time
@@ -58,6 +59,9 @@ log = logging.getLogger("socm.vda")
 #: Seconds: how often a vehicle's order not shown in its state is sent again, how
 #: often what the leader sees is written down, and the longest backoff.
 RESEND, SNAPSHOT, MAX_BACKOFF = 5.0, 1.0, 10.0
+#: Changes smaller than these (a share of a full battery; metres) are not reported to
+#: the fleet (:meth:`_Vehicle.steady`): a state that moves less is a heartbeat.
+BATTERY_STEP, LOCATION_STEP = 0.01, 0.5
 #: A vehicle's problems are logged once a minute at most.
 LOG_EVERY = 60.0
 _INBOUND = ("state", "connection", "factsheet")
@@ -131,10 +135,29 @@ class _Vehicle:
     canceling: set[str] = field(default_factory=set)
     last_seen: float = 0.0
     logged: float = -LOG_EVERY
+    reported: tuple[float | None, dict[str, float] | None] = (None, None)
 
     @property
     def key(self) -> str:
         return f"{self.manufacturer}/{self.serial}"
+
+    def steady(self, battery: float | None, location: dict[str, float] | None,
+               driving: bool) -> tuple[float | None, dict[str, float] | None]:
+        """The battery and location to report: those last reported while the vehicle's
+        are within :data:`BATTERY_STEP` and (as it drives) :data:`LOCATION_STEP` of
+        them. A vehicle states where it is as it drives; each change would be an event
+        in the log, where a planner needs a metre's precision, not a centimetre's.
+        Stopped, it is where it says."""
+        was_battery, was_location = self.reported
+        if battery is not None and was_battery is not None and \
+                abs(battery - was_battery) < BATTERY_STEP:
+            battery = was_battery
+        if driving and location is not None and was_location is not None and math.dist(
+                (location["x"], location["y"]), (was_location["x"], was_location["y"])
+        ) < LOCATION_STEP:
+            location = was_location
+        self.reported = (battery, location)
+        return battery, location
 
 
 class VdaTransport:
@@ -324,15 +347,22 @@ class VdaTransport:
         vehicle.last_state = data
         if vehicle.connection in ("UNKNOWN", "OFFLINE", "CONNECTIONBROKEN"):
             vehicle.connection = "ONLINE"  # (a state is the vehicle being there)
-        robot = await self._robot(vehicle)
+        binding = {"manufacturer": vehicle.manufacturer, "serialNumber": vehicle.serial}
+
+        def robot_and_task(fleet: Fleet, now: float) -> tuple[str | None, str | None]:
+            name = fleet.by_vda(binding)  # (looked up again: an admin may bind it)
+            return name, None if name is None else fleet.robots[name].task
+
+        robot, task_id = await self.store.run(self.store.read, robot_and_task)
+        vehicle.robot = robot
         wanted = self._wanted(vehicle) and vehicle.factsheet is None
         if wanted and self.clock() - vehicle.asked_factsheet > RESEND:
             await self._ask_factsheet(vehicle)  # (again, if the first went unanswered)
         if robot is None:  # listed (unbound), and its state changes nothing
             return self._drop("unknown_vehicle", vehicle.key, "no robot is this vehicle")
         report = mapping.state_report(data)
-        task_id = await self.store.run(self.store.read,
-                                       lambda fleet, now: fleet.robots[robot].task)
+        battery, location = vehicle.steady(report.battery, report.location,
+                                           bool(data.get("driving")))
         status = report.status
         if vehicle.canceling:
             for canceled in list(vehicle.canceling):
@@ -340,8 +370,7 @@ class VdaTransport:
                     vehicle.canceling.discard(canceled)
             if vehicle.canceling and status == "idle":
                 status = "working"  # until the vehicle says its canceled order stopped
-        await self._report(robot, status=status, battery=report.battery,
-                           location=report.location)
+        await self._report(robot, status=status, battery=battery, location=location)
         if task_id is not None:
             await self._progress(vehicle, robot, task_id, data)
 
