@@ -168,3 +168,17 @@ def check_no_double_dispatch(events: list[dict]) -> dict[str, str]:
                 assert holder.pop(robot) == task
             status[task] = "queued" if kind == "task_requeued" else kind[5:]
     return status
+
+
+def until(what: str, check, timeout: float = 30.0, seen=None):
+    """``check()``'s first true value, polled every 50 ms; an AssertionError naming
+    ``what`` (and ``seen()``, what there was instead) after ``timeout`` seconds."""
+    deadline = time.monotonic() + timeout
+    while True:
+        found = check()
+        if found:
+            return found
+        if time.monotonic() > deadline:
+            extra = "" if seen is None else f"\n{seen()}"
+            raise AssertionError(f"{what}: not within {timeout} s{extra}")
+        time.sleep(0.05)

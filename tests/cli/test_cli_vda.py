@@ -136,20 +136,19 @@ def _no_vehicle(cwd):
     return path
 
 
-def _twice(cwd):
-    data = bound(load_scenario("paper").to_data())
-    data["robots"][2]["vda"]["serialNumber"] = "r1"
-    path = cwd / "twice.yaml"
-    path.write_text(yaml.safe_dump(data))
-    return path
+def _serial(robot: int, serial: str, name: str):
+    """A maker of the paper's fleet file, robot ``robot`` bound to vehicle ``serial``."""
+    def make(cwd):
+        data = bound(load_scenario("paper").to_data())
+        data["robots"][robot]["vda"]["serialNumber"] = serial
+        path = cwd / name
+        path.write_text(yaml.safe_dump(data))
+        return path
+    return make
 
 
-def _bad_serial(cwd):
-    data = bound(load_scenario("paper").to_data())
-    data["robots"][1]["vda"]["serialNumber"] = "r/2"
-    path = cwd / "bad.yaml"
-    path.write_text(yaml.safe_dump(data))
-    return path
+_twice = _serial(2, "r1", "twice.yaml")
+_bad_serial = _serial(1, "r/2", "bad.yaml")
 
 
 @pytest.mark.parametrize(("make", "args", "message"), [

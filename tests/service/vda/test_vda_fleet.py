@@ -11,6 +11,7 @@ from urllib.parse import quote
 import httpx
 import pytest
 from service_helpers import Server
+from service_helpers import until as wait_until
 
 import socm
 
@@ -52,16 +53,15 @@ def vehicles(start_agvs, agv, names=PAPER, **extra):
 
 
 def until(what, check, timeout=30.0, http=None):
-    deadline = time.monotonic() + timeout
-    while True:
-        found = check()
-        if found:
-            return found
-        if time.monotonic() > deadline:
-            seen = "" if http is None else (f"\nrobots: {http.get('/robots').json()}"
-                                            f"\nvda: {http.get('/vda').json()}")
-            raise AssertionError(f"{what}: not within {timeout} s{seen}")
-        time.sleep(0.05)
+    seen = None if http is None else (lambda: f"robots: {http.get('/robots').json()}"
+                                      f"\nvda: {http.get('/vda').json()}")
+    return wait_until(what, check, timeout, seen)
+
+
+def work_for(seconds):
+    """The vehicles' ``work`` action, running ``seconds``."""
+    return {"actionType": "work", "actionParameters": [{"key": "durationSeconds",
+                                                        "value": seconds}]}
 
 
 def robots_idle(http, names):
@@ -116,8 +116,7 @@ def test_a_vehicle_killed_mid_task_gives_its_task_to_another_through_its_last_wi
     try:
         agvs = vehicles(start_agvs, agv)
         until("the vehicles reported", lambda: robots_idle(http, PAPER))
-        slow = {"actionType": "work", "actionParameters": [{"key": "durationSeconds",
-                                                            "value": 30}]}
+        slow = work_for(30)
         door = http.post("/tasks", json={"task": "Door", "action": slow}).json()
         assert door["assigned_to"] == ["Robot #2"]
         until("Door underway", lambda: task(http, door["booking"]["id"])["status"]
@@ -155,8 +154,7 @@ def test_cancel_round_trip_and_a_factsheet_without_an_action_keeps_a_vehicle_out
         until("the weld done", lambda: task(http, welded["booking"]["id"])["status"]
               == "completed")
         # a long task canceled: the vehicle is working until it says it stopped
-        slow = {"actionType": "work", "actionParameters": [{"key": "durationSeconds",
-                                                            "value": 60}]}
+        slow = work_for(60)
         door = http.post("/tasks", json={"task": "Door", "action": slow}).json()
         assert door["assigned_to"] == ["Robot #2"]
         until("Door underway", lambda: task(http, door["booking"]["id"])["status"]

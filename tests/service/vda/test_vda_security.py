@@ -23,7 +23,7 @@ from types import SimpleNamespace
 
 import httpx
 import pytest
-from service_helpers import Server, free_port
+from service_helpers import Server, free_port, until
 
 import socm
 from socm.service.vda.credentials import Credentials, Vehicle, write_credentials
@@ -265,14 +265,3 @@ def test_socm_serve_on_a_secured_broker_and_a_vehicle_with_its_own_login_do_a_ta
     finally:
         http.close()
         server.kill()
-
-
-def until(what, check, timeout=30.0):
-    deadline = time.monotonic() + timeout
-    while True:
-        found = check()
-        if found:
-            return found
-        if time.monotonic() > deadline:
-            raise AssertionError(f"{what}: not within {timeout} s")
-        time.sleep(0.05)
