@@ -39,7 +39,10 @@ schema = schemathesis.pytest.from_fixture("api_schema")
 
 @pytest.mark.slow
 @schema.parametrize()
-@settings(max_examples=50, deadline=None, suppress_health_check=list(HealthCheck))
+# derandomize: the same cases on every run (a failure is then one to reproduce, not a
+# draw of the day's)
+@settings(max_examples=50, deadline=None, suppress_health_check=list(HealthCheck),
+          derandomize=True)
 def test_no_input_breaks_the_service_or_its_schema(case, served):
     _, token = served
     if case.path == "/events":  # a followed stream never ends: read up to the newest

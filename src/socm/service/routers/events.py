@@ -26,6 +26,7 @@ from fastapi.security.utils import get_authorization_scheme_param
 from starlette.types import Receive, Scope, Send
 
 from ...core.errors import InputError
+from ...core.names import clean_name
 from ..deps import Caller, Store
 from ..schemas import ErrorOut
 from ..store import FleetStore
@@ -58,6 +59,8 @@ async def stream_events(request: Request, store: Store, who: Caller, after: Seq 
                         ] = None):
     if last_event_id is not None and last_event_id.isascii() and last_event_id.isdigit():
         after = max(after, int(last_event_id))
+    if task is not None:  # (the name rule, as for a task id in a path)
+        task = clean_name(task, "a task id", ("query", "task"))
     stopping = request.app.state.stopping
 
     # (the caller's token is known by now: a missing or unknown one answered 401)
