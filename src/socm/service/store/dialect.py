@@ -17,11 +17,12 @@ import concurrent.futures
 import contextlib
 import fcntl
 import functools
+import json
 import os
 import zlib
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any, NamedTuple, TypeVar
 
 import sqlalchemy as sa
 from sqlalchemy.dialects import postgresql, sqlite
@@ -138,6 +139,16 @@ class Dialect(abc.ABC):
     def newer_than(self, conn: sa.Connection, seq: int) -> bool:
         """May the event log hold events after ``seq``? Asked before every request."""
 
+    def events(self, conn: sa.Connection, after: int, task: str | None,
+               limit: int | None) -> list[Any]:
+        """Rows of the event log with ``seq`` above ``after`` (of one ``task``), oldest
+        first, each with ``seq``, ``type``, ``time``, ``robot``, ``task``, ``reason`` and
+        ``data`` (a dict)."""
+        query = sa.select(db.events).where(db.events.c.seq > after)
+        if task is not None:
+            query = query.where(db.events.c.task == task)
+        return list(conn.execute(query.order_by(db.events.c.seq).limit(limit)))
+
     @abc.abstractmethod
     def request_task(self, conn: sa.Connection, key: str) -> str | None:
         """The task of the request keyed ``key`` (:func:`~socm.service.db.request_key`)."""
@@ -225,6 +236,18 @@ class SQLite(Dialect):
         row = _driver(conn).execute("SELECT task FROM requests WHERE key = ?",
                                     (key,)).fetchone()
         return None if row is None else row[0]
+
+    def events(self, conn: sa.Connection, after: int, task: str | None,
+               limit: int | None) -> list[Any]:
+        # Through the driver: every follower reads here after every commit, and
+        # SQLAlchemy's statement building and execution cost ten times the query.
+        where, args = ("seq > ? AND task = ?", (after, task)) if task is not None else (
+            "seq > ?", (after,))
+        rows = _driver(conn).execute(
+            f"SELECT seq, type, time, robot, task, reason, data FROM events WHERE {where} "
+            "ORDER BY seq LIMIT ?", (*args, -1 if limit is None else limit)).fetchall()
+        return [_Row(seq, kind, time, robot, task_id, reason, json.loads(data))
+                for seq, kind, time, robot, task_id, reason, data in rows]
 
     def checkpoint(self, engine: sa.Engine) -> None:
         with engine.connect() as conn:
@@ -363,6 +386,18 @@ class _AdvisoryLeadership(Leadership):
             with contextlib.suppress(Exception):
                 self._conn.close()
         self._conn = None
+
+
+class _Row(NamedTuple):
+    """An event's row, as SQLAlchemy's would be."""
+
+    seq: int
+    type: str
+    time: float
+    robot: str | None
+    task: str | None
+    reason: str
+    data: dict[str, Any]
 
 
 def _driver(conn: sa.Connection) -> Any:

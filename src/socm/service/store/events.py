@@ -51,11 +51,7 @@ class EventLog:
     def read(self, conn: sa.Connection, after: int = 0, task: str | None = None,
              limit: int | None = None) -> list[Event]:
         """Events with ``seq`` above ``after`` (of one ``task``), oldest first."""
-        query = sa.select(db.events).where(db.events.c.seq > after)
-        if task is not None:
-            query = query.where(db.events.c.task == task)
-        return [_event(row) for row in conn.execute(query.order_by(db.events.c.seq)
-                                                    .limit(limit))]
+        return [_event(row) for row in self.dialect.events(conn, after, task, limit)]
 
     def replay(self, conn: sa.Connection, fleet: Fleet) -> None:
         """Apply the whole log to ``fleet``, oldest first (read as it is applied)."""
