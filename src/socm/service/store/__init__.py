@@ -71,7 +71,7 @@ class FleetStore:
         self.write_engine, self.read_engine = self.dialect.engines()
         self._fleet: Fleet | None = None  # loaded by open
         self.model_id: int | None = None  # of the model the fleet allocates with
-        self.committed = 0  # writes with events this process committed (the streams watch)
+        self._on_commit: dict[int, Callable[[], None]] = {}  # by id: what each wants told
         self.log = EventLog(self.dialect)
         # (expiry is the wall clock's: a date, whatever the clock did since the start)
         self.tokens = Tokens(clock if clock is not None else time.time)
@@ -167,8 +167,10 @@ class FleetStore:
                     fleet.seq = self.log.append(conn, new, fleet.seq)
                     if beat is not None and beat in fleet.robots:
                         self.heartbeats.write(conn, {beat: fleet.robots[beat].last_report})
-                if new:
-                    self.committed += 1  # this process's followers look at once
+                if new:  # committed: its followers look at once (one whose loop has
+                    for tell in list(self._on_commit.values()):  # ended is not told)
+                        with contextlib.suppress(RuntimeError):
+                            tell()
                 return result
             except BaseException:
                 if fleet.applied != applied:  # changed in memory, not committed
@@ -197,6 +199,16 @@ class FleetStore:
                 return robot_out(fleet.robot(name), now, fleet.heartbeat_timeout), events
 
             return self.write(command, beat=name)
+
+    def on_commit(self, tell: Callable[[], None]) -> Callable[[], None]:
+        """Call ``tell()`` after each commit of this process that has events (in the
+        committing thread); returns what stops it."""
+        key = id(tell)
+        self._on_commit[key] = tell
+
+        def stop() -> None:
+            self._on_commit.pop(key, None)
+        return stop
 
     def flush_heartbeats(self) -> None:
         """Write the heartbeats :meth:`report` kept in memory."""

@@ -1,8 +1,8 @@
 """Following the event log as it grows: what the event streams (``/events``) and the
 VDA 5050 transport both read.
 
-The log is read when this process committed something (a counter the store
-bumps, glanced at every :data:`GLANCE` seconds) and every :data:`POLL` seconds
+The log is read when this process commits something (the store tells each
+follower at once: :meth:`FleetStore.on_commit`) and every :data:`POLL` seconds
 for other processes' events; nothing is missed, since each read resumes after
 the last ``seq`` seen.
 """
@@ -10,8 +10,10 @@ the last ``seq`` seen.
 from __future__ import annotations
 
 import asyncio
+import contextlib
+import threading
 import time
-from collections.abc import AsyncIterator
+from collections.abc import AsyncIterator, Callable
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
@@ -19,8 +21,9 @@ if TYPE_CHECKING:
 
 __all__ = ["GLANCE", "KEEPALIVE", "POLL", "RECHECK", "follow"]
 
-#: Seconds between looks at the log while nothing is new (GLANCE: at this process's
-#: own commits), and between keep-alives (an empty batch).
+#: Seconds between looks at the log while nothing is new (for other processes' events:
+#: this process's own commits wake a follower at once), and between keep-alives (an
+#: empty batch). GLANCE is kept for callers that poll on their own.
 POLL, GLANCE, KEEPALIVE = 0.05, 0.005, 15.0
 #: Seconds between looks at a follower's token (a revoked one ends its stream).
 RECHECK = 0.5
@@ -34,24 +37,40 @@ async def follow(store: FleetStore, after: int, stopping: asyncio.Event, *,
     :data:`KEEPALIVE` seconds of quiet. With ``token``, the follower's token is asked
     after again every :data:`RECHECK` seconds: revoked or expired, it raises the
     store's ``unauthorized`` error, and the stream ends."""
-    quiet, seen = 0, None  # glances since the last event; what the counter said
-    every, keepalive = round(POLL / GLANCE), round(KEEPALIVE / GLANCE)
-    checked = time.monotonic()
-    while not stopping.is_set():
-        if token is not None and time.monotonic() - checked >= RECHECK:
-            checked = time.monotonic()
-            await store.run(store.principal, token)  # (cheap: tokens re-read at 2 Hz)
-        if seen != store.committed or quiet % every == 0:
-            seen = store.committed
+    wake = asyncio.Event()
+    stop = store.on_commit(_poker(wake))
+    checked = spoke = time.monotonic()
+    try:
+        while not stopping.is_set():
+            if token is not None and time.monotonic() - checked >= RECHECK:
+                checked = time.monotonic()
+                await store.run(store.principal, token)  # (cheap: tokens re-read at 2 Hz)
+            wake.clear()  # (before the read: a commit after it wakes the wait below)
             batch = await store.run(store.events_after, after, task=task)
             if batch:
                 after = batch[-1]["seq"]
-                quiet = 0
+                spoke = time.monotonic()
                 yield batch
                 continue
             if until_newest:
                 return
-        await asyncio.sleep(GLANCE)
-        quiet += 1
-        if quiet % keepalive == 0:
-            yield []
+            if time.monotonic() - spoke >= KEEPALIVE:
+                spoke = time.monotonic()
+                yield []
+            with contextlib.suppress(TimeoutError):
+                await asyncio.wait_for(wake.wait(), POLL)
+    finally:
+        stop()
+
+
+def _poker(wake: asyncio.Event) -> Callable[[], None]:
+    """What sets ``wake`` when this process commits, from whichever thread commits (on
+    the loop's own thread without a wake-up of its selector)."""
+    loop, home = asyncio.get_running_loop(), threading.get_ident()
+
+    def poke() -> None:
+        if threading.get_ident() == home:
+            loop.call_soon(wake.set)
+        else:
+            loop.call_soon_threadsafe(wake.set)
+    return poke
