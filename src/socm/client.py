@@ -218,7 +218,7 @@ def _answered(resp: httpx.Response) -> None:
 
 def _raise(resp: httpx.Response) -> None:
     try:
-        body = _error(resp.json())
+        body = schemas.ErrorOut.model_validate(resp.json())
     except (ValueError, ValidationError):  # not the service's error body
         raise _not_a_service(resp, "an error that is not the service's") from None
     raise ServiceError(body.message, tuple(body.loc), code=body.code, status=resp.status_code)
@@ -253,9 +253,6 @@ def _checked(resp: httpx.Response, value: Any, expect: Any) -> Any:
                              ) from None
     return value
 
-
-def _error(value: Any) -> schemas.ErrorOut:
-    return schemas.ErrorOut.model_validate(value)
 
 
 def _unreachable(url: str, exc: Exception, attempts: int = 1) -> ServiceError:

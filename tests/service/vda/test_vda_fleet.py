@@ -4,6 +4,7 @@ submitted over HTTP and finished by the vehicles' own action states."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import time
 from urllib.parse import quote
@@ -42,6 +43,17 @@ def serve(model_file, tmp_path, mosquitto, *args):
     return server, http
 
 
+@contextlib.contextmanager
+def serving(model_file, tmp_path, mosquitto, *args):
+    """:func:`serve`'s client, the server killed and the client closed on leaving."""
+    server, http = serve(model_file, tmp_path, mosquitto, *args)
+    try:
+        yield http
+    finally:
+        http.close()
+        server.kill()
+
+
 def vehicles(start_agvs, agv, names=PAPER, **extra):
     """Each robot's vehicle, in a process of its own (so one can be killed alone)."""
     out = {}
@@ -75,8 +87,7 @@ def task(http, task_id):
 
 def test_the_paper_robots_as_vehicles_do_door_pu_and_fire_d(model_file, tmp_path, mosquitto,
                                                            start_agvs, agv):
-    server, http = serve(model_file, tmp_path, mosquitto)
-    try:
+    with serving(model_file, tmp_path, mosquitto) as http:
         vehicles(start_agvs, agv)
         until("the vehicles reported and listed their actions",
               lambda: robots_idle(http, PAPER), http=http)
@@ -105,15 +116,11 @@ def test_the_paper_robots_as_vehicles_do_door_pu_and_fire_d(model_file, tmp_path
         state = http.get("/vda").json()
         assert state["session"] == "live" and state["dropped"] == {}
         assert sorted(v["serialNumber"] for v in state["vehicles"]) == ["r1", "r2", "r3"]
-    finally:
-        http.close()
-        server.kill()
 
 
 def test_a_vehicle_killed_mid_task_gives_its_task_to_another_through_its_last_will(
         model_file, tmp_path, mosquitto, start_agvs, agv):
-    server, http = serve(model_file, tmp_path, mosquitto)
-    try:
+    with serving(model_file, tmp_path, mosquitto) as http:
         agvs = vehicles(start_agvs, agv)
         until("the vehicles reported", lambda: robots_idle(http, PAPER))
         slow = work_for(30)
@@ -132,15 +139,11 @@ def test_a_vehicle_killed_mid_task_gives_its_task_to_another_through_its_last_wi
         assert moved["status"] in ("dispatched", "underway")
         assert any("Robot #2" in e["reason"] and e["type"] == "task_requeued"
                    for e in _events(http))
-    finally:
-        http.close()
-        server.kill()
 
 
 def test_cancel_round_trip_and_a_factsheet_without_an_action_keeps_a_vehicle_out(
         model_file, tmp_path, mosquitto, start_agvs, agv):
-    server, http = serve(model_file, tmp_path, mosquitto)
-    try:
+    with serving(model_file, tmp_path, mosquitto) as http:
         # Robot #2's vehicle cannot "weld"; the others can
         weld = {"actionType": "weld", "actionScopes": ["node"], "durationSeconds": 0.5}
         vehicles(start_agvs, agv, **{n: {"actions": [WORK, weld]}
@@ -170,15 +173,11 @@ def test_cancel_round_trip_and_a_factsheet_without_an_action_keeps_a_vehicle_out
                                           "status": "idle"}).status_code == 201
         robots = {r["name"]: r for r in http.get("/robots").json()}
         assert robots["Walker"]["vda"] is None and len(robots) == 4
-    finally:
-        http.close()
-        server.kill()
 
 
 def test_a_broker_restarted_mid_run_loses_nothing_and_work_goes_on(
         model_file, tmp_path, mosquitto, start_agvs, agv):
-    server, http = serve(model_file, tmp_path, mosquitto)
-    try:
+    with serving(model_file, tmp_path, mosquitto) as http:
         vehicles(start_agvs, agv)
         until("the vehicles reported", lambda: robots_idle(http, PAPER))
         mosquitto.restart()
@@ -188,9 +187,6 @@ def test_a_broker_restarted_mid_run_loses_nothing_and_work_goes_on(
             t := task(http, during.json()["booking"]["id"]))["status"] == "completed" and t,
             timeout=60)
         assert after["reason"].startswith("completed by vehicle socm/")
-    finally:
-        http.close()
-        server.kill()
 
 
 def _events(http):

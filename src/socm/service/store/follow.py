@@ -19,12 +19,12 @@ from typing import TYPE_CHECKING, Any
 if TYPE_CHECKING:
     from . import FleetStore
 
-__all__ = ["GLANCE", "KEEPALIVE", "POLL", "RECHECK", "follow"]
+__all__ = ["KEEPALIVE", "POLL", "RECHECK", "follow"]
 
 #: Seconds between looks at the log while nothing is new (for other processes' events:
 #: this process's own commits wake a follower at once), and between keep-alives (an
-#: empty batch). GLANCE is kept for callers that poll on their own.
-POLL, GLANCE, KEEPALIVE = 0.05, 0.005, 15.0
+#: empty batch).
+POLL, KEEPALIVE = 0.05, 15.0
 #: Seconds between looks at a follower's token (a revoked one ends its stream).
 RECHECK = 0.5
 

@@ -141,6 +141,11 @@ class _Vehicle:
     def key(self) -> str:
         return f"{self.manufacturer}/{self.serial}"
 
+    @property
+    def binding(self) -> dict[str, str]:
+        """The ``vda`` binding of the robot it is."""
+        return {"manufacturer": self.manufacturer, "serialNumber": self.serial}
+
     def steady(self, battery: float | None, location: dict[str, float] | None,
                driving: bool) -> tuple[float | None, dict[str, float] | None]:
         """The battery and location to report: those last reported while the vehicle's
@@ -292,7 +297,7 @@ class VdaTransport:
 
     async def _robot(self, vehicle: _Vehicle) -> str | None:
         """The fleet's robot the vehicle is (looked up again: an admin may bind it)."""
-        binding = {"manufacturer": vehicle.manufacturer, "serialNumber": vehicle.serial}
+        binding = vehicle.binding
         vehicle.robot = await self.store.run(self.store.read,
                                              lambda fleet, now: fleet.by_vda(binding))
         return vehicle.robot
@@ -329,7 +334,7 @@ class VdaTransport:
 
     async def _onboard(self, vehicle: _Vehicle, capabilities: dict[str, float]) -> str:
         name = vehicle.key.replace("/", " ")
-        binding = {"manufacturer": vehicle.manufacturer, "serialNumber": vehicle.serial}
+        binding = vehicle.binding
 
         def command(fleet: Fleet, now: float) -> tuple[None, list[Any]]:
             if fleet.by_vda(binding) is not None or name in fleet.robots:
@@ -347,7 +352,7 @@ class VdaTransport:
         vehicle.last_state = data
         if vehicle.connection in ("UNKNOWN", "OFFLINE", "CONNECTIONBROKEN"):
             vehicle.connection = "ONLINE"  # (a state is the vehicle being there)
-        binding = {"manufacturer": vehicle.manufacturer, "serialNumber": vehicle.serial}
+        binding = vehicle.binding
 
         def robot_and_task(fleet: Fleet, now: float) -> tuple[str | None, str | None]:
             name = fleet.by_vda(binding)  # (looked up again: an admin may bind it)
