@@ -28,6 +28,8 @@ import argparse
 import asyncio
 import gc
 import json
+import multiprocessing
+import os
 import random
 import sys
 import tempfile
@@ -181,9 +183,32 @@ class Fleet:
         return first + n
 
 
+def followers(url: str, token: str, n: int) -> None:
+    """``n`` open event streams (``GET /events``, following) whose events are read and
+    dropped, as dashboards would keep them: in a process of their own, so that
+    reading them does not delay the load generator's own measurements."""
+    async def main() -> None:
+        parts = urlsplit(url)
+
+        async def one() -> None:
+            reader, writer = await asyncio.open_connection(parts.hostname, parts.port)
+            writer.write(f"GET /events?after=0 HTTP/1.1\r\nHost: {parts.netloc}\r\n"
+                         f"Authorization: Bearer {token}\r\n\r\n".encode())
+            while await reader.read(65536):
+                pass
+        await asyncio.gather(*(one() for _ in range(n)))
+    asyncio.run(main())
+
+
 async def run(url: str, token: str, robots: list[str], task_ids: list[str], args) -> None:
     client = Client(url, token, args.connections)
     await client.open()
+    readers = None
+    if args.followers:
+        readers = multiprocessing.Process(target=followers,
+                                          args=(url, token, args.followers), daemon=True)
+        readers.start()
+        await asyncio.sleep(2.0)  # (every stream open and caught up)
     fleet = Fleet(client, robots, task_ids, args.task_seconds)
     for name in robots:  # online before the clock starts
         await client.call("PUT", f"/robots/{name}/state", {"status": "idle"})
@@ -240,6 +265,8 @@ async def run(url: str, token: str, robots: list[str], task_ids: list[str], args
     fleet.running = False
     await asyncio.gather(*beats)
     client.close()
+    if readers is not None:
+        readers.terminate()
 
 
 def main() -> None:
@@ -254,6 +281,8 @@ def main() -> None:
     ap.add_argument("--drops", type=int, default=50)
     ap.add_argument("--connections", type=int, default=128)
     ap.add_argument("--workers", type=int, default=1)
+    ap.add_argument("--followers", type=int, default=0,
+                    help="event streams kept open and read throughout")
     ap.add_argument("--postgres", action="store_true", help="a throw-away PostgreSQL cluster")
     args = ap.parse_args()
 
@@ -261,13 +290,16 @@ def main() -> None:
     scn = generate_scenario(args.tasks, args.features, args.robots, seed=0)
     model = root / "model.npz"
     SOCM(random_state=0).fit(scn).save(model)
+    if args.followers:  # (past the default bounds on open streams)
+        for name in ("SOCM_MAX_STREAMS", "SOCM_MAX_STREAMS_PER_TOKEN"):
+            os.environ[name] = str(max(256, args.followers + 16))
     pg = Postgres() if args.postgres else None
     db = pg.start() if pg else f"sqlite:///{root / 'fleet.db'}"
     server = Server(model, db, root, "--workers", str(args.workers)).start()
     backend = "PostgreSQL" if pg else "SQLite"
     print(f"socm serve: {backend}, {args.workers} process(es), {args.robots} robots, "
           f"{args.tasks} learned tasks x {args.features} features; each robot reports at 1 "
-          f"Hz, tasks last {args.task_seconds:g} s")
+          f"Hz, tasks last {args.task_seconds:g} s, {args.followers} event followers")
     # the load generator's own collector pauses would be charged to the service
     gc.collect()
     gc.disable()

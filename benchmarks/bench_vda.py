@@ -17,7 +17,9 @@ MQTT subscriber, event stream) and the AGVs share the machine's cores with the
 service and the broker.
 
 Measured by an MQTT subscriber of its own (``uagv/v2/+/+/{order,state,connection}``)
-and the service's event stream (``GET /events``), all on one clock:
+and the service's event stream (``GET /events``), both in a process of their own
+(beside the load generator's, whose submissions they would otherwise delay, and be
+delayed by), all on one clock:
 
 1. order on the wire: from sending ``POST /tasks`` to the order whose
    ``orderId`` is the task's (booking) id arriving from the broker, for the tasks
@@ -46,6 +48,8 @@ import asyncio
 import gc
 import importlib.util
 import json
+import math
+import multiprocessing
 import os
 import platform
 import random
@@ -53,6 +57,7 @@ import sys
 import tempfile
 import time
 from dataclasses import dataclass, field
+from datetime import datetime
 from pathlib import Path
 
 import httpx
@@ -164,6 +169,8 @@ class Observer:
 
     def __init__(self):
         self.sent: dict[str, float] = {}        # task -> POST sent
+        self.answered: dict[str, float] = {}    # task -> its answer read
+        self.stamped: dict[str, tuple[float, str]] = {}  # task -> (order arrived, its stamp)
         self.at_once: set[str] = set()          # tasks assigned in their POST's answer
         self.orders: dict[str, list[tuple[float, str]]] = {}  # task -> [(arrived, serial)]
         self.finished: dict[str, float] = {}    # task -> its FINISHED state arrived
@@ -171,7 +178,6 @@ class Observer:
         self.completed: dict[str, float] = {}   # task -> task_completed arrived
         self.completed_commit: dict[str, float] = {}  # task -> the event's own time (unix)
         self.wills: dict[str, float] = {}       # serial -> its last will arrived
-        self.holder: dict[str, str] = {}        # task -> serial of its latest order
         self.errors = 0
         self.requeued = 0
 
@@ -181,9 +187,10 @@ class Observer:
         kind = topic.rsplit("/", 1)[1]
         serial = topic.split("/")[3]
         if kind == "order":
-            task = json.loads(payload)["orderId"]
+            order = json.loads(payload)
+            task = order["orderId"]
             self.orders.setdefault(task, []).append((now, serial))
-            self.holder[task] = serial
+            self.stamped.setdefault(task, (time.time(), order["timestamp"]))
         elif kind == "state":
             if b'"FINISHED"' not in payload:  # (most states: skip the parse)
                 return
@@ -246,26 +253,68 @@ async def submit(client: Client, observer: Observer, task: str, i: int, counted:
     task_id = out["booking"]["id"]
     if counted:
         observer.sent[task_id] = t
+        observer.answered[task_id] = time.perf_counter()
         if out["assigned_to"]:
             observer.at_once.add(task_id)
 
 
-def kill(process, observer: Observer, serials: set[str]) -> Kill:
+def kill(process, serials: set[str]) -> Kill:
     at = time.perf_counter()
     process.kill()  # SIGKILL: the broker publishes each AGV's last will
-    held = {t: s for t, s in observer.holder.items()
-            if s in serials and t not in observer.finished and t not in observer.completed}
-    return Kill(serials, at, held)
+    return Kill(serials, at)
+
+
+def held(kill: Kill, observer: Observer) -> dict[str, str]:
+    """The tasks the killed AGVs held unfinished when they were killed (task -> serial):
+    the last order of the task before the kill went to one of them, and its action
+    had not finished nor the task completed by then."""
+    out = {}
+    for task, orders in observer.orders.items():
+        before = [s for at, s in orders if at < kill.at]
+        if before and before[-1] in kill.serials \
+                and observer.finished.get(task, math.inf) > kill.at \
+                and observer.completed.get(task, math.inf) > kill.at:
+            out[task] = before[-1]
+    return out
+
+
+def observe(broker, interface: str, url: str, token: str, conn) -> None:
+    """The observers (the MQTT subscriber, the event stream) in a process of their own,
+    so that their work does not delay the load generator's submissions nor theirs:
+    says "ready" on ``conn``, and at "stop" sends back what they saw. Their stamps
+    (perf_counter, the host's monotonic clock) compare with the load generator's."""
+    async def main() -> None:
+        observer = Observer()
+        mqtt_ready, events_ready = asyncio.Event(), asyncio.Event()
+        jobs = [asyncio.create_task(subscribe(broker, interface, observer, mqtt_ready)),
+                asyncio.create_task(stream_events(url, token, observer, events_ready))]
+        await asyncio.wait_for(asyncio.gather(mqtt_ready.wait(), events_ready.wait()), 30)
+        conn.send("ready")
+        stop = asyncio.Event()
+        asyncio.get_running_loop().add_reader(conn.fileno(), stop.set)
+        await stop.wait()
+        for job in jobs:
+            job.cancel()
+        await asyncio.gather(*jobs, return_exceptions=True)
+        conn.recv()
+        conn.send(vars(observer))
+    gc.disable()  # (its own collector's pauses would be charged to the service)
+    asyncio.run(main())
 
 
 async def run(args, server: Server, broker, processes, serials: list[set[str]],
               task_ids: list[str], cpu: CpuShares) -> tuple[Observer, list[Kill], float]:
     observer = Observer()
-    mqtt_ready, events_ready = asyncio.Event(), asyncio.Event()
-    jobs = [asyncio.create_task(subscribe(broker, args.interface, observer, mqtt_ready)),
-            asyncio.create_task(stream_events(server.url, server.token, observer,
-                                              events_ready))]
-    await asyncio.wait_for(asyncio.gather(mqtt_ready.wait(), events_ready.wait()), 30)
+    ours, theirs = multiprocessing.Pipe()
+    watcher = multiprocessing.get_context("fork").Process(
+        target=observe, args=(broker, args.interface, server.url, server.token, theirs),
+        daemon=True)
+    watcher.start()
+    cpu.parts["observers"] = [watcher.pid]
+    loop = asyncio.get_running_loop()
+    if await loop.run_in_executor(None, ours.poll, 30) is False:
+        raise SystemExit("bench_vda: the observers did not start within 30 s")
+    ours.recv()
     client = Client(server.url, server.token, args.connections)
     await client.open()
     rng = random.Random(0)
@@ -285,22 +334,30 @@ async def run(args, server: Server, broker, processes, serials: list[set[str]],
         if i in kill_at:
             k = kill_at[i]
             cpu.note()
-            kills.append(kill(processes[k], observer, serials[k]))
+            kills.append(kill(processes[k], serials[k]))
         pending.append(asyncio.create_task(submit(client, observer, rng.choice(task_ids), i,
                                                   i >= first)))
     await asyncio.gather(*pending)
     cpu.stop()
     elapsed = time.perf_counter() - start - args.warmup
-    # drain: until every counted task is completed (or a while has passed)
+    # drain: until no task is open (or a while has passed)
     deadline = time.perf_counter() + 30
-    while time.perf_counter() < deadline and \
-            not set(observer.sent) <= set(observer.completed):
+    while time.perf_counter() < deadline:
+        _, open_tasks = await client.call("GET", "/tasks?status=queued&status=dispatched"
+                                                 "&status=underway&limit=1")
+        if not open_tasks:
+            break
         await asyncio.sleep(0.1)
-    await asyncio.sleep(0.2)
+    await asyncio.sleep(0.5)  # (the last events on their way to the observers)
     client.close()
-    for job in jobs:
-        job.cancel()
-    await asyncio.gather(*jobs, return_exceptions=True)
+    ours.send("stop")
+    seen = await loop.run_in_executor(None, ours.recv)
+    watcher.join(10)
+    for name, value in seen.items():
+        if name not in ("sent", "answered", "at_once", "errors"):
+            setattr(observer, name, value)
+    for k in kills:
+        k.held = held(k, observer)
     return observer, kills, elapsed
 
 
@@ -324,9 +381,17 @@ def report(args, observer: Observer, kills: list[Kill], elapsed: float, cpu: Cpu
               f"{max(values, default=float('nan')) * 1000:>8.1f}")
 
     row("POST /tasks -> order at the AGV", wire)
+    row("  POST /tasks -> its answer", [observer.answered[t] - observer.sent[t]
+                                        for t in observer.at_once])
+    row("  its answer -> the order at the AGV",
+        [observer.orders[t][0][0] - observer.answered[t] for t in observer.at_once
+         if t in observer.orders])
     queued = [observer.orders[t][0][0] - observer.sent[t] for t in counted
               if t not in observer.at_once and t in observer.orders]
     row("  (tasks that waited in the queue)", queued)
+    row("  the order's timestamp -> at the AGV (ms resolution)",
+        [at - datetime.fromisoformat(stamp).timestamp()
+         for at, stamp in observer.stamped.values()])
     row("FINISHED state -> task_completed on stream", to_stream)
     row("FINISHED state -> task_completed committed", to_commit)
     from_will, from_kill, lost = [], [], 0

@@ -148,7 +148,20 @@ class FleetClient:
 
     # -- events and the model ----------------------------------------------------------------
     def events(self, after: int = 0, *, follow: bool = False) -> Iterator[dict]:
-        """Events after ``after``, oldest first; ``follow`` keeps waiting for new ones."""
+        """Events after ``after``, oldest first; ``follow`` keeps waiting for new ones
+        (and reconnects, after the last event seen, when the service ends the stream
+        because this reader fell behind: ``too_slow``)."""
+        while True:
+            try:
+                for event in self._events(after, follow):
+                    after = event["seq"]
+                    yield event
+                return
+            except ServiceError as exc:
+                if not (follow and exc.code == "too_slow"):
+                    raise
+
+    def _events(self, after: int, follow: bool) -> Iterator[dict]:
         params = {"after": after, "follow": "true" if follow else "false"}
         try:
             with self._http.stream("GET", "/events", params=params,
@@ -157,8 +170,13 @@ class FleetClient:
                     resp.read()
                     _answered(resp)
                     raise _not_a_service(resp, "not an event stream")
+                kind = ""
                 for line in resp.iter_lines():
-                    if line.startswith("data: "):
+                    if line.startswith("event: "):
+                        kind = line[7:]
+                    elif line.startswith("data: ") and kind == "error":  # the stream's end
+                        _raise_body(resp, _parsed(resp, line[6:]))
+                    elif line.startswith("data: "):
                         yield _checked(resp, _parsed(resp, line[6:]), schemas.EventOut)
         except httpx.TransportError as exc:
             raise _unreachable(self.url, exc) from None
@@ -218,8 +236,17 @@ def _answered(resp: httpx.Response) -> None:
 
 def _raise(resp: httpx.Response) -> None:
     try:
-        body = schemas.ErrorOut.model_validate(resp.json())
-    except (ValueError, ValidationError):  # not the service's error body
+        data = resp.json()
+    except ValueError:
+        data = None
+    _raise_body(resp, data)
+
+
+def _raise_body(resp: httpx.Response, data: Any) -> None:
+    """Raise the service's error ``data`` (or say it is not the service's)."""
+    try:
+        body = schemas.ErrorOut.model_validate(data)
+    except ValidationError:  # not the service's error body
         raise _not_a_service(resp, "an error that is not the service's") from None
     raise ServiceError(body.message, tuple(body.loc), code=body.code, status=resp.status_code)
 

@@ -56,6 +56,8 @@ CODES: dict[str, str] = {
     "unavailable": "the service's database does not answer (HTTP 503)",
     "too_many_requests": "past a documented bound on open event streams or WebSockets "
                          "waiting for a token (HTTP 429)",
+    "too_slow": "an event stream whose client fell too far behind: it reconnects with "
+                "the after= the error names (WebSocket close 4410)",
     # queries and parameters
     "invalid_query": "not exactly one of task, symbol, requires or cue",
     "invalid_parameter": "a parameter name the estimator does not take",

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Mapping, Sequence
 from functools import cached_property
-from typing import Any, Protocol
+from typing import Protocol
 
 import numpy as np
 
@@ -45,6 +45,8 @@ class FleetState(Protocol):
     def feature_names(self) -> Sequence[str]: ...
 
     def queued_tasks(self) -> Iterable[TaskState]: ...
+
+    def queued_task(self, task_id: str) -> TaskState | None: ...
 
     def allocation(self, query: Query) -> Allocation: ...
 
@@ -147,33 +149,39 @@ class LiveView:
         return [self.index[n] for n in self._fleet.freed_log if n in self.index]
 
     # -- places and times ---------------------------------------------------------------
+    # Places are the distinct positions, numbered from 1 as first asked for (0: no
+    # position known): a task's only when a planner asks, so a decision costs what it
+    # reads, not the length of the queue.
     @cached_property
-    def _places(self) -> dict[str, Any]:
-        """Every robot's and open task's place: the distinct positions, numbered from 1
-        (0: no position known)."""
-        fleet = self._fleet
-        number: dict[tuple[float, float], int] = {}
-        coords: list[tuple[float, float]] = [(np.nan, np.nan)]
+    def _numbered(self) -> dict[tuple[float, float], int]:
+        return {}
 
-        def place(location: Location | None) -> int:
-            if location is None:
-                return 0
-            xy = (location["x"], location["y"])
-            if xy not in number:
-                number[xy] = len(coords)
-                coords.append(xy)
-            return number[xy]
+    @cached_property
+    def _positions(self) -> list[tuple[float, float]]:
+        return [(np.nan, np.nan)]
 
-        robot_place = np.array([place(r.bound_for or r.location) for r in self._robots],
-                               dtype=np.intp)
-        task_place = {t.id: place(t.location) for t in fleet.tasks.values()
-                      if t.status in ("queued", "dispatched", "underway")}
-        return {"coords": np.array(coords, float), "robot": robot_place, "task": task_place}
+    def _place(self, location: Location | None) -> int:
+        if location is None:
+            return 0
+        xy = (location["x"], location["y"])
+        number = self._numbered.get(xy)
+        if number is None:
+            number = self._numbered[xy] = len(self._positions)
+            self._positions.append(xy)
+        return number
+
+    @property
+    def _coords(self) -> np.ndarray:
+        if self.__dict__.get("_coords_of") != len(self._positions):
+            self.__dict__["_coords_array"] = np.array(self._positions, float)
+            self.__dict__["_coords_of"] = len(self._positions)
+        coords: np.ndarray = self.__dict__["_coords_array"]
+        return coords
 
     @cached_property
     def place(self) -> np.ndarray:
-        place: np.ndarray = self._places["robot"]
-        return place
+        return np.array([self._place(r.bound_for or r.location) for r in self._robots],
+                        dtype=np.intp)
 
     @cached_property
     def ready(self) -> np.ndarray:
@@ -183,7 +191,7 @@ class LiveView:
     @cached_property
     def _next(self) -> tuple[np.ndarray, np.ndarray]:
         """Where and when each robot is next free: its task's place and expected end."""
-        tasks, task_place = self._fleet.tasks, self._places["task"]
+        tasks = self._fleet.tasks
         next_place, next_free = self.place.copy(), self.ready.copy()
         for i, robot in enumerate(self._robots):
             if robot.task is None:
@@ -194,11 +202,11 @@ class LiveView:
             else:  # its last member's arrival
                 members = [self.index[n] for n in task.assigned_to if n in self.index]
                 end = max(max(self.now, self.ready[m])
-                          + self.travel_time(self.place[m], task_place[task.id])
+                          + self.travel_time(self.place[m], self._place(task.location))
                           for m in members)
             next_free[i] = end + (task.duration or 0.0)
             if task.location is not None:
-                next_place[i] = task_place[task.id]
+                next_place[i] = self._place(task.location)
         return next_place, next_free
 
     @property
@@ -210,51 +218,67 @@ class LiveView:
         return self._next[1]
 
     def travel_times(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-        return travel_times(self._places["coords"], self._fleet.speed, np.asarray(a),
+        return travel_times(self._coords, self._fleet.speed, np.asarray(a),
                             np.asarray(b))
 
     def travel_time(self, a: int, b: int) -> float:
-        return travel_time(self._places["coords"], self._fleet.speed, a, b)
+        return travel_time(self._coords, self._fleet.speed, a, b)
 
     def arrival(self, robot: int, task: TaskView) -> float:
         return (max(self.now, float(self.ready[robot]))
                 + self.travel_time(self.place[robot], task.place))
 
     # -- tasks ------------------------------------------------------------------------
+    # Built per task as asked (a planner that reads only what entered the queue reads
+    # no more), the whole queue only when asked for.
     @cached_property
-    def _queue(self) -> dict[str, TaskView]:
-        fleet, now = self._fleet, self.now
-        task_place = self._places["task"]
-        waiting = sorted((t for t in fleet.queued_tasks()
-                          if t.earliest_start is None or t.earliest_start <= now),
-                         key=lambda t: (-t.priority, t.number))
-        views = {}
-        for t in waiting:
+    def _views(self) -> dict[str, TaskView]:
+        return {}
+
+    def _view(self, t: TaskState) -> TaskView:
+        view = self._views.get(t.id)
+        if view is None:
+            fleet = self._fleet
             needs = fleet.allocation(t.query).needs
             action = t.action_type
-            views[t.id] = TaskView(t.id, t.number, t.priority, t.policy, t.query, needs,
-                                   fleet.kind(needs, action, t.refused_by), task_place[t.id],
-                                   t.duration or 0.0, t.created, action)
-        return views
+            view = self._views[t.id] = TaskView(
+                t.id, t.number, t.priority, t.policy, t.query, needs,
+                fleet.kind(needs, action, t.refused_by), self._place(t.location),
+                t.duration or 0.0, t.created, action)
+        return view
 
-    @property
+    def _waiting(self, task_id: str) -> TaskState | None:
+        """The queued task ``task_id`` if it may start now."""
+        t = self._fleet.queued_task(task_id)
+        if t is None or (t.earliest_start is not None and t.earliest_start > self.now):
+            return None
+        return t
+
+    @cached_property
     def queue(self) -> list[TaskView]:
-        return list(self._queue.values())
+        now = self.now
+        waiting = sorted((t for t in self._fleet.queued_tasks()
+                          if t.earliest_start is None or t.earliest_start <= now),
+                         key=lambda t: (-t.priority, t.number))
+        return [self._view(t) for t in waiting]
 
     def task(self, task_id: str) -> TaskView:
-        return self._queue[task_id]
+        t = self._waiting(task_id)
+        if t is None:
+            raise KeyError(task_id)
+        return self._view(t)
 
     def queued(self, task_id: str) -> bool:
-        return task_id in self._queue
+        return self._waiting(task_id) is not None
 
     def place_of(self, task_id: str) -> int:
-        return int(self._places["task"][task_id])
+        return self._place(self._fleet.tasks[task_id].location)
 
     @property
     def entered(self) -> list[str]:
         if self._fleet.fresh_planner:  # it knows nothing yet: all that waits is new to it
-            return list(self._queue)
-        return [t for t in self._fleet.entered_log if t in self._queue]
+            return [t.id for t in self.queue]
+        return [t for t in self._fleet.entered_log if self.queued(t)]
 
     @property
     def left(self) -> list[str]:

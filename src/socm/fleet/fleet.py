@@ -42,13 +42,21 @@ from .state import (
     check_vda,
 )
 
-__all__ = ["MAX_ALLOCATIONS", "RANKING_KEPT", "Fleet", "FleetError"]
+__all__ = ["BATTERY_STEP", "MAX_ALLOCATIONS", "RANKING_KEPT", "Fleet", "FleetError"]
 
 #: Robots of a task's ranking kept with it (the best first): enough to see why it
 #: went where it did, without copying a large fleet into every event.
 RANKING_KEPT = 10
 #: Allocations kept for reuse (one per distinct query).
 MAX_ALLOCATIONS = 4096
+#: A report whose battery crosses a multiple of this (a tenth of a full charge) is an
+#: event; between, the battery is current state, as a robot's location always is.
+BATTERY_STEP = 0.1
+
+
+def _battery_level(battery: float | None) -> int | None:
+    """Which step of :data:`BATTERY_STEP` ``battery`` is in (``None``: not known)."""
+    return None if battery is None else int(battery / BATTERY_STEP + 1e-9)
 
 
 class FleetError(InputError):
@@ -144,6 +152,10 @@ class Fleet:
     def queued_tasks(self) -> Iterable[TaskState]:
         return self._queued.values()
 
+    def queued_task(self, task_id: str) -> TaskState | None:
+        """The queued task ``task_id`` (``None``: not queued)."""
+        return self._queued.get(task_id)
+
     @property
     def feature_names(self) -> Sequence[str]:
         return self.model.scenario_.feature_names
@@ -200,7 +212,13 @@ class Fleet:
             self._changed = True  # heard from again before it was taken offline
         robot.last_report = max(robot.last_report, now)  # a heartbeat: no event of its own
         if not change:
+            self.telemetry(name, battery=battery, location=location)
             return self._run([], now)
+        # an event anyway: it says where the robot is and what its battery holds
+        if battery is not None and robot.battery != check_battery(battery):
+            change["battery"] = check_battery(battery)
+        if location is not None and robot.location != check_location(location):
+            change["location"] = check_location(location)
         events = [Event(EventType.ROBOT_REPORTED, now, robot=name, reason="reported",
                         data=change)]
         if robot.task is not None:
@@ -222,18 +240,21 @@ class Fleet:
                        location: Mapping[str, float] | None = None,
                        capabilities: object = None, actions: Iterable[str] | None = None
                        ) -> dict[str, Any]:
-        """What a report would change (checked, nothing applied): ``{}`` for a bare
-        heartbeat."""
+        """What a report would change that is an event (checked, nothing applied): its
+        status, capabilities or actions, or a battery that crosses a multiple of
+        :data:`BATTERY_STEP`; ``{}`` for a heartbeat, whose battery and location are
+        the robot's current state only (:meth:`telemetry`)."""
         robot = self.robot(name)
         change: dict[str, Any] = {}
         if status is not None:
             check_choice("status", status, ROBOT_STATUSES)
             if status != robot.status:
                 change["status"] = status
-        if battery is not None and check_battery(battery) != robot.battery:
+        if battery is not None and _battery_level(check_battery(battery)) != \
+                _battery_level(robot.battery):
             change["battery"] = check_battery(battery)
-        if location is not None and check_location(location) != robot.location:
-            change["location"] = check_location(location)
+        if location is not None:
+            check_location(location)
         if capabilities is not None:
             caps = self._capabilities(capabilities)
             if caps != robot.capabilities:
@@ -243,6 +264,17 @@ class Fleet:
             if tuple(listed) != robot.actions:
                 change["actions"] = listed
         return change
+
+    def telemetry(self, name: str, *, battery: float | None = None,
+                  location: Mapping[str, float] | None = None) -> None:
+        """A robot's battery and location as it reports them, between events: current
+        state, kept by the robot (and a store's heartbeats), not history."""
+        robot = self.robots[name]
+        if battery is not None:
+            robot.battery = check_battery(battery)
+        if location is not None:
+            robot.location = check_location(location)
+            robot.bound_for = None  # where it says it is, wherever it was sent
 
     def submit(self, query: object, now: float, *, priority: int = 0, policy: str = "allocate",
                labels: Iterable[object] = (), requester: str | None = None,

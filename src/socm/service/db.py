@@ -45,6 +45,8 @@ heartbeats = sa.Table(
     "heartbeats", metadata,
     sa.Column("robot", sa.String(200), primary_key=True),
     sa.Column("last_report", sa.Float, nullable=False),
+    sa.Column("battery", sa.Float, nullable=True),  # as last reported (0005)
+    sa.Column("location", sa.JSON, nullable=True),
 )
 tokens = sa.Table(
     "tokens", metadata,

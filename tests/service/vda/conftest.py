@@ -118,6 +118,7 @@ class Mosquitto:
         lines = [
             f"listener {self.port} {self.host}",
             "persistence false",
+            "set_tcp_nodelay true",  # (as examples/mosquitto: no Nagle delays)
             f"allow_anonymous {'false' if self.users else 'true'}",
             "log_dest stderr",
             "log_type error",

@@ -334,10 +334,12 @@ def test_rules_onboard_an_unknown_vehicle_from_its_factsheet(vda):
         "idle", {"x": 1.0, "y": 2.0}, ("pick", "noop"))
 
 
-def test_a_driving_vehicle_s_small_moves_are_heartbeats_and_where_it_stops_is_exact(vda):
+def test_a_vehicle_s_moves_and_battery_are_current_state_and_a_tenth_of_charge_an_event(vda):
+    """Where a vehicle is and its battery are the robot's current state at every state
+    message, exact, with no event; its battery crossing a tenth of a full charge is."""
     version, store = vda.config.version, vda.store
 
-    def at(header: int, x: float, driving: bool, charge: float = 90.0) -> bytes:
+    def at(header: int, x: float, driving: bool, charge: float = 85.0) -> bytes:
         return state("agv2", header, version, driving=driving,
                      batteryState={"batteryCharge": charge, "charging": False},
                      agvPosition={"x": x, "y": 2.0, "theta": 0.0, "mapId": "hall",
@@ -345,14 +347,12 @@ def test_a_driving_vehicle_s_small_moves_are_heartbeats_and_where_it_stops_is_ex
 
     run(vda.handle(topic("agv2", "state"), at(0, 1.0, False)))
     before = len(store.events_after(0))
-    for i in range(1, 40):  # 1 cm a state, the battery draining by 0.01 %
-        run(vda.handle(topic("agv2", "state"), at(i, 1.0 + i / 100, True, 90.0 - i / 100)))
-    events = store.events_after(0)[before:]
-    assert len(events) == 0  # 39 cm and 0.39 %: no change worth an event
-    robot = store.fleet.robots["Robot #2"]
-    assert (robot.location, robot.battery) == ({"x": 1.0, "y": 2.0}, 0.9)
-    run(vda.handle(topic("agv2", "state"), at(40, 1.6, True)))  # 60 cm: an event
-    assert store.fleet.robots["Robot #2"].location == {"x": 1.6, "y": 2.0}
-    run(vda.handle(topic("agv2", "state"), at(41, 1.63, False)))  # stopped: exact
-    assert store.fleet.robots["Robot #2"].location == {"x": 1.63, "y": 2.0}
-    assert len(store.events_after(0)) - before == 2
+    for i in range(1, 40):  # 1 cm a state, the battery draining by 0.1 %
+        run(vda.handle(topic("agv2", "state"), at(i, 1.0 + i / 100, True, 85.0 - i / 10)))
+        robot = store.fleet.robots["Robot #2"]
+        assert (robot.location, robot.battery) == ({"x": 1.0 + i / 100, "y": 2.0},
+                                                   (85.0 - i / 10) / 100)
+    assert store.events_after(0)[before:] == []  # 39 cm and 3.9 %: no event
+    run(vda.handle(topic("agv2", "state"), at(40, 1.6, True, 79.9)))  # below 80 %: one
+    [event] = store.events_after(0)[before:]
+    assert event["data"] == {"battery": 0.799, "location": {"x": 1.6, "y": 2.0}}

@@ -8,7 +8,9 @@ The streams are bounded (:mod:`socm.service.streams`): a WebSocket presents its
 token within a few seconds, and past the number of open streams a token, or the
 process, may hold, a new one is refused (429, or the WebSocket close code 4429).
 When the service stops, every stream ends at once (a WebSocket is closed with
-1001, *going away*): a client reconnects with the last ``seq`` it saw.
+1001, *going away*): a client reconnects with the last ``seq`` it saw. So does a
+client that reads too slowly: past :data:`~socm.service.store.follow.BUFFER` events
+waiting for it, its stream ends with ``too_slow`` (close code 4410).
 """
 
 from __future__ import annotations
@@ -30,6 +32,7 @@ from ...core.names import clean_name
 from ..deps import Caller, Store
 from ..schemas import ErrorOut
 from ..store import FleetStore
+from ..store.follow import GATHER
 from ..store.follow import follow as follow_log
 from ..streams import Streams
 
@@ -38,7 +41,8 @@ MAX_SEQ = 2**62
 Seq = Annotated[int, Query(ge=0, le=MAX_SEQ, description="the last seq seen")]
 #: The close code of a WebSocket refused with each error code (4400 for the others);
 #: one that presents no token in time is closed with :data:`TIMED_OUT`.
-CLOSE_CODES = {"unauthorized": 4401, "forbidden": 4403, "too_many_requests": 4429}
+CLOSE_CODES = {"unauthorized": 4401, "forbidden": 4403, "too_slow": 4410,
+               "too_many_requests": 4429}
 TIMED_OUT, GOING_AWAY = 4408, 1001
 
 
@@ -69,13 +73,12 @@ async def stream_events(request: Request, store: Store, who: Caller, after: Seq 
     async def messages():
         try:
             async for batch in follow_log(store, after, stopping, until_newest=not follow,
-                                          task=task, token=token):
+                                          task=task, token=token, gather=GATHER):
                 if not batch:
                     yield ": keep-alive\n\n"
-                for event in batch:
-                    yield (f"id: {event['seq']}\nevent: {event['type']}\n"
-                           f"data: {json.dumps(event, separators=(',', ':'))}\n\n")
-        except InputError as exc:  # the token revoked or expired meanwhile: the end
+                else:  # (one write per batch, however many events it holds)
+                    yield batch.sse
+        except InputError as exc:  # the token revoked or expired, or too slow: the end
             yield f"event: error\ndata: {json.dumps(exc.to_dict())}\n\n"
     streams: Streams = request.app.state.streams
     return _Counted(streams.take(token), messages(), media_type="text/event-stream",
@@ -165,9 +168,9 @@ async def _send_events(websocket: WebSocket, store: FleetStore, start: int,
     service stops (``True``). What the client sends meanwhile is read and dropped: so a
     client that leaves is seen at once, not at the next event."""
     async def send() -> None:
-        async for batch in follow_log(store, start, stopping, token=token):
-            for event in batch:
-                await websocket.send_json(event)
+        async for batch in follow_log(store, start, stopping, token=token, gather=GATHER):
+            for text in batch.encoded:
+                await websocket.send_text(text)
 
     async def until_closed() -> None:
         while (await websocket.receive())["type"] != "websocket.disconnect":

@@ -166,7 +166,8 @@ class FleetStore:
                     result, new = command(fleet, self.clock())
                     fleet.seq = self.log.append(conn, new, fleet.seq)
                     if beat is not None and beat in fleet.robots:
-                        self.heartbeats.write(conn, {beat: fleet.robots[beat].last_report})
+                        self.heartbeats.write(conn, {beat: self.heartbeats.of(
+                            fleet.robots[beat])})
                 if new:  # committed: its followers look at once (one whose loop has
                     for tell in list(self._on_commit.values()):  # ended is not told)
                         with contextlib.suppress(RuntimeError):
@@ -179,11 +180,11 @@ class FleetStore:
 
     def report(self, name: str, **state: Any) -> dict:
         """A robot's report (:meth:`Fleet.report`), answered with the robot. One that
-        changes nothing is a bare heartbeat: kept in memory and written with the
-        others by :meth:`flush_heartbeats` (the sweeper does, every period), so a
-        fleet's once-a-second reports do not each take the database's write lock.
-        One that changes anything is committed, events and heartbeat, before the
-        answer."""
+        changes nothing an event records is a heartbeat (its battery and location
+        current state): kept in memory and written with the others by
+        :meth:`flush_heartbeats` (the sweeper does, every period), so a fleet's
+        once-a-second reports do not each take the database's write lock. One that
+        changes more is committed, events and heartbeat, before the answer."""
         with self._exclusive:
             with self.read_engine.connect() as conn:
                 self._catch_up(conn)
@@ -191,6 +192,8 @@ class FleetStore:
             if not fleet.report_changes(name, **state):
                 now = self.clock()
                 robot = fleet.robots[name]
+                fleet.telemetry(name, battery=state.get("battery"),
+                                location=state.get("location"))
                 self.heartbeats.beat(name, robot, now)
                 return robot_out(robot, now, fleet.heartbeat_timeout)
 

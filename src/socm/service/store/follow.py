@@ -1,69 +1,297 @@
 """Following the event log as it grows: what the event streams (``/events``) and the
 VDA 5050 transport both read.
 
-The log is read when this process commits something (the store tells each
-follower at once: :meth:`FleetStore.on_commit`) and every :data:`POLL` seconds
-for other processes' events; nothing is missed, since each read resumes after
-the last ``seq`` seen.
+One :class:`Hub` per process (and event loop) reads each new stretch of the log
+once and hands it to every follower in memory: a commit costs one read however
+many follow. It reads when this process commits (the store tells it at once:
+:meth:`FleetStore.on_commit`) and every :data:`POLL` seconds for other
+processes' events. A follower that resumes from an older ``seq`` reads that
+history from the log itself, then joins. Each follower's backlog is bounded
+(:data:`BUFFER` events): one that falls further behind (a client that does not
+read) is dropped with ``too_slow``, naming the ``seq`` to resume after, and holds
+nothing more.
 """
 
 from __future__ import annotations
 
 import asyncio
-import contextlib
+import collections
+import functools
+import json
+import logging
+import math
 import threading
 import time
-from collections.abc import AsyncIterator, Callable
+import weakref
+from collections.abc import AsyncIterator, Callable, Iterable
 from typing import TYPE_CHECKING, Any
+
+from ...core.errors import InputError
 
 if TYPE_CHECKING:
     from . import FleetStore
 
-__all__ = ["KEEPALIVE", "POLL", "RECHECK", "follow"]
+__all__ = ["BUFFER", "GATHER", "KEEPALIVE", "POLL", "RECHECK", "SENDS", "Batch", "Hub",
+           "follow"]
 
 #: Seconds between looks at the log while nothing is new (for other processes' events:
-#: this process's own commits wake a follower at once), and between keep-alives (an
+#: this process's own commits wake the hub at once), and between keep-alives (an
 #: empty batch).
 POLL, KEEPALIVE = 0.05, 15.0
 #: Seconds between looks at a follower's token (a revoked one ends its stream).
 RECHECK = 0.5
+#: Events a follower may have waiting, unsent, before it is dropped as too slow.
+BUFFER = 10_000
+#: Events read from the log at a time.
+READ = 500
+#: Sends a second, of all event streams of a process together, past which each stream
+#: gathers what comes before its next send (for at most :data:`GATHER` seconds): a
+#: busy fleet's hundreds of commits a second reach 300 clients as about 13 writes
+#: a second each, and one client as each commit (the first after a quiet spell goes
+#: at once).
+SENDS, GATHER = 4000, 0.1
+#: Followers woken at a time: between slices the loop answers requests, so a commit
+#: seen by hundreds of streams does not hold a request back for all their sends.
+SLICE = 32
+
+log = logging.getLogger("socm.service")
+
+
+class Batch(list[dict[str, Any]]):
+    """Events in ``seq`` order, each encoded once however many streams send it: a batch
+    joined from others (:meth:`joined`) reuses their encodings."""
+
+    _parts: tuple[Batch, ...] = ()
+
+    @classmethod
+    def joined(cls, parts: Iterable[Batch]) -> Batch:
+        parts = tuple(parts)
+        out = cls(e for part in parts for e in part)
+        out._parts = parts
+        return out
+
+    @functools.cached_property
+    def encoded(self) -> list[str]:
+        if self._parts:
+            return [text for part in self._parts for text in part.encoded]
+        return [json.dumps(event, separators=(",", ":")) for event in self]
+
+    @functools.cached_property
+    def sse(self) -> str:
+        """The batch as server-sent events: id = seq, event = type, data = the event."""
+        if self._parts:
+            return "".join(part.sse for part in self._parts)
+        return "".join(f"id: {e['seq']}\nevent: {e['type']}\ndata: {text}\n\n"
+                       for e, text in zip(self, self.encoded, strict=True))
+
+
+class _Signal:
+    """An event a task waits on with a timeout, without a task per wait (as
+    ``asyncio.wait_for`` makes): hundreds of followers wait hundreds of times a second."""
+
+    def __init__(self) -> None:
+        self._set = False
+        self._waiter: asyncio.Future[None] | None = None
+
+    def set(self) -> None:
+        self._set = True
+        if self._waiter is not None and not self._waiter.done():
+            self._waiter.set_result(None)
+
+    def clear(self) -> None:
+        self._set = False
+
+    async def wait(self, timeout: float) -> None:
+        """Until set, or ``timeout`` seconds."""
+        if self._set:
+            return
+        loop = asyncio.get_running_loop()
+        waiter = self._waiter = loop.create_future()
+        timer = loop.call_later(timeout, _settle, waiter)
+        try:
+            await waiter
+        finally:
+            timer.cancel()
+            self._waiter = None
+
+
+def _settle(waiter: asyncio.Future[None]) -> None:
+    if not waiter.done():
+        waiter.set_result(None)
+
+
+class _Follower:
+    def __init__(self, task: str | None, after: int):
+        self.task = task
+        self.after = after  # the last seq handed out
+        self.waiting: collections.deque[Batch] = collections.deque()
+        self.backlog = 0  # events waiting
+        self.behind = False
+        self.ready = _Signal()
+
+    def take(self, batch: Batch, bound: int) -> None:
+        if self.behind:
+            return
+        if self.task is not None:
+            batch = Batch(e for e in batch if e["task"] == self.task)
+            if not batch:
+                return
+        self.backlog += len(batch)
+        if self.backlog > bound:  # dropped: what it holds is let go
+            self.behind, self.backlog = True, 0
+            self.waiting.clear()
+        else:
+            self.waiting.append(batch)
+        self.ready.set()
+
+
+class Hub:
+    """The log read once per change, for every follower of one process."""
+
+    def __init__(self, store: FleetStore, buffer: int = BUFFER):
+        self.store = store
+        self.buffer = buffer
+        self.seq = 0  # the last seq read
+        self._followers: set[_Follower] = set()
+        self._wake = _Signal()
+        self._reader: asyncio.Task[None] | None = None
+
+    @property
+    def followers(self) -> int:
+        return len(self._followers)
+
+    async def follow(self, after: int, stopping: asyncio.Event, *, task: str | None = None,
+                     token: str | None = None, gather: float = 0.0
+                     ) -> AsyncIterator[Batch]:
+        """Batches of events after ``after`` (of one ``task``), forever; an empty batch
+        every :data:`KEEPALIVE` seconds of quiet. With ``token``, the token is asked
+        after every :data:`RECHECK` seconds (revoked or expired: its ``unauthorized``
+        error ends the stream). Too far behind: ``too_slow``. A batch comes at least
+        ``gather`` seconds after the one before (what came meanwhile, together), or
+        less while few follow (:data:`SENDS`)."""
+        store = self.store
+        me = _Follower(task, after)
+        self._join(me, stopping)
+        checked = spoke = time.monotonic()
+        sent = -math.inf
+        try:
+            while me.after < self.seq:  # the history before joining, from the log
+                batch = await store.run(store.events_after, me.after, READ, task)
+                batch = [e for e in batch if e["seq"] <= self.seq]
+                if not batch:
+                    break
+                me.after = batch[-1]["seq"]
+                spoke = time.monotonic()
+                yield Batch(batch)
+            while not stopping.is_set():
+                if token is not None and time.monotonic() - checked >= RECHECK:
+                    checked = time.monotonic()
+                    await store.run(store.principal, token)  # (cheap: re-read at 2 Hz)
+                if me.behind:
+                    raise InputError(f"the stream fell more than {self.buffer} events "
+                                     f"behind: reconnect with after={me.after}",
+                                     ("after",), code="too_slow")
+                pause = min(gather, len(self._followers) / SENDS)
+                if me.waiting and pause and time.monotonic() - sent < pause:
+                    await asyncio.sleep(pause - (time.monotonic() - sent))
+                    continue
+                if me.waiting:  # all that waits, as one batch: one send, however many
+                    batch = me.waiting.popleft() if len(me.waiting) == 1 else \
+                        Batch.joined(me.waiting)
+                    me.waiting.clear()
+                    me.backlog = 0
+                    if batch[0]["seq"] <= me.after:  # (read already, with the history)
+                        batch = Batch(e for e in batch if e["seq"] > me.after)
+                    if batch:
+                        me.after = batch[-1]["seq"]
+                        spoke = sent = time.monotonic()
+                        yield batch
+                    continue
+                if time.monotonic() - spoke >= KEEPALIVE:
+                    spoke = time.monotonic()
+                    yield Batch()
+                me.ready.clear()
+                self._keep_reading(stopping)  # (one that failed is started again)
+                await me.ready.wait(RECHECK if token is not None else KEEPALIVE)
+        finally:
+            self._followers.discard(me)
+
+    def _join(self, me: _Follower, stopping: asyncio.Event) -> None:
+        if self._reader is None:
+            self.seq = self.store.fleet.seq  # (committed: the log holds it)
+        elif self._reader.done() and not self._followers:  # (nobody followed meanwhile)
+            self.seq = max(self.seq, self.store.fleet.seq)
+        self._followers.add(me)
+        self._keep_reading(stopping)
+
+    def _keep_reading(self, stopping: asyncio.Event) -> None:
+        if (self._reader is None or self._reader.done()) and not stopping.is_set():
+            self._reader = asyncio.create_task(self._read(stopping))
+
+    async def _read(self, stopping: asyncio.Event) -> None:
+        """Read what is new while anyone follows; hand it to each."""
+        store, wake = self.store, self._wake
+        stop = store.on_commit(_poker(wake))
+        try:
+            while self._followers and not stopping.is_set():
+                wake.clear()  # (before the read: a commit after it wakes the wait below)
+                try:
+                    batch = Batch(await store.run(store.events_after, self.seq, READ))
+                except Exception as exc:  # (the database away: the followers wait)
+                    log.warning("reading the event log: %s", exc)
+                    batch = Batch()
+                if batch:
+                    self.seq = batch[-1]["seq"]
+                    for i, follower in enumerate(list(self._followers), 1):
+                        follower.take(batch, self.buffer)
+                        if i % SLICE == 0:  # (requests are answered between slices)
+                            await asyncio.sleep(0)
+                    continue
+                await wake.wait(POLL)
+        finally:
+            stop()
+            _wake_all(self._followers)
+
+
+def _wake_all(followers: Iterable[_Follower]) -> None:
+    for follower in followers:
+        follower.ready.set()
+
+
+#: Each store's hub, per event loop (a test may run several apps, each on its own loop).
+_HUBS: weakref.WeakKeyDictionary[asyncio.AbstractEventLoop, dict[int, Hub]] = \
+    weakref.WeakKeyDictionary()
+
+
+def hub_of(store: FleetStore) -> Hub:
+    """``store``'s hub on the running event loop."""
+    hubs = _HUBS.setdefault(asyncio.get_running_loop(), {})
+    hub = hubs.get(id(store))
+    if hub is None or hub.store is not store:
+        hub = hubs[id(store)] = Hub(store)
+    return hub
 
 
 async def follow(store: FleetStore, after: int, stopping: asyncio.Event, *,
                  until_newest: bool = False, task: str | None = None,
-                 token: str | None = None) -> AsyncIterator[list[dict[str, Any]]]:
+                 token: str | None = None, gather: float = 0.0) -> AsyncIterator[Batch]:
     """Batches of events after ``after`` (of one ``task``), as the service sends them:
-    forever, or (``until_newest``) until the newest; an empty batch every
-    :data:`KEEPALIVE` seconds of quiet. With ``token``, the follower's token is asked
-    after again every :data:`RECHECK` seconds: revoked or expired, it raises the
-    store's ``unauthorized`` error, and the stream ends."""
-    wake = asyncio.Event()
-    stop = store.on_commit(_poker(wake))
-    checked = spoke = time.monotonic()
-    try:
-        while not stopping.is_set():
-            if token is not None and time.monotonic() - checked >= RECHECK:
-                checked = time.monotonic()
-                await store.run(store.principal, token)  # (cheap: tokens re-read at 2 Hz)
-            wake.clear()  # (before the read: a commit after it wakes the wait below)
-            batch = await store.run(store.events_after, after, task=task)
-            if batch:
-                after = batch[-1]["seq"]
-                spoke = time.monotonic()
-                yield batch
-                continue
-            if until_newest:
-                return
-            if time.monotonic() - spoke >= KEEPALIVE:
-                spoke = time.monotonic()
-                yield []
-            with contextlib.suppress(TimeoutError):
-                await asyncio.wait_for(wake.wait(), POLL)
-    finally:
-        stop()
+    forever (through the store's :class:`Hub`; ``gather``: :meth:`Hub.follow`'s), or
+    (``until_newest``) until the newest, read from the log."""
+    if not until_newest:
+        async for batch in hub_of(store).follow(after, stopping, task=task, token=token,
+                                                gather=gather):
+            yield batch
+        return
+    while not stopping.is_set():
+        batch = Batch(await store.run(store.events_after, after, READ, task))
+        if not batch:
+            return
+        after = batch[-1]["seq"]
+        yield batch
 
 
-def _poker(wake: asyncio.Event) -> Callable[[], None]:
+def _poker(wake: _Signal) -> Callable[[], None]:
     """What sets ``wake`` when this process commits, from whichever thread commits (on
     the loop's own thread without a wake-up of its selector)."""
     loop, home = asyncio.get_running_loop(), threading.get_ident()

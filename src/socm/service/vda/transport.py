@@ -32,7 +32,6 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
-import math
 import os
 import socket
 import time
@@ -59,9 +58,6 @@ log = logging.getLogger("socm.vda")
 #: Seconds: how often a vehicle's order not shown in its state is sent again, how
 #: often what the leader sees is written down, and the longest backoff.
 RESEND, SNAPSHOT, MAX_BACKOFF = 5.0, 1.0, 10.0
-#: Changes smaller than these (a share of a full battery; metres) are not reported to
-#: the fleet (:meth:`_Vehicle.steady`): a state that moves less is a heartbeat.
-BATTERY_STEP, LOCATION_STEP = 0.01, 0.5
 #: A vehicle's problems are logged once a minute at most.
 LOG_EVERY = 60.0
 _INBOUND = ("state", "connection", "factsheet")
@@ -135,7 +131,6 @@ class _Vehicle:
     canceling: set[str] = field(default_factory=set)
     last_seen: float = 0.0
     logged: float = -LOG_EVERY
-    reported: tuple[float | None, dict[str, float] | None] = (None, None)
 
     @property
     def key(self) -> str:
@@ -145,24 +140,6 @@ class _Vehicle:
     def binding(self) -> dict[str, str]:
         """The ``vda`` binding of the robot it is."""
         return {"manufacturer": self.manufacturer, "serialNumber": self.serial}
-
-    def steady(self, battery: float | None, location: dict[str, float] | None,
-               driving: bool) -> tuple[float | None, dict[str, float] | None]:
-        """The battery and location to report: those last reported while the vehicle's
-        are within :data:`BATTERY_STEP` and (as it drives) :data:`LOCATION_STEP` of
-        them. A vehicle states where it is as it drives; each change would be an event
-        in the log, where a planner needs a metre's precision, not a centimetre's.
-        Stopped, it is where it says."""
-        was_battery, was_location = self.reported
-        if battery is not None and was_battery is not None and \
-                abs(battery - was_battery) < BATTERY_STEP:
-            battery = was_battery
-        if driving and location is not None and was_location is not None and math.dist(
-                (location["x"], location["y"]), (was_location["x"], was_location["y"])
-        ) < LOCATION_STEP:
-            location = was_location
-        self.reported = (battery, location)
-        return battery, location
 
 
 class VdaTransport:
@@ -195,7 +172,12 @@ class VdaTransport:
                     async with aiomqtt.Client(
                             self.config.host, self.config.port,
                             username=self.config.username, password=self.config.password,
-                            identifier=f"socm-{uuid.uuid4().hex[:12]}", keepalive=10) as client:
+                            identifier=f"socm-{uuid.uuid4().hex[:12]}", keepalive=10,
+                            # small messages at once: with Nagle's rule, one sent while
+                            # another is unacknowledged waits for the broker's delayed
+                            # ACK (40 ms on Linux)
+                            socket_options=[(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)]
+                            ) as client:
                         self._client, backoff = client, 0.5
                         log.info("VDA 5050: connected to %s:%s", self.config.host,
                                  self.config.port)
@@ -366,9 +348,9 @@ class VdaTransport:
         if robot is None:  # listed (unbound), and its state changes nothing
             return self._drop("unknown_vehicle", vehicle.key, "no robot is this vehicle")
         report = mapping.state_report(data)
-        battery, location = vehicle.steady(report.battery, report.location,
-                                           bool(data.get("driving")))
-        status = report.status
+        # (its battery and location are the robot's current state, not events: the
+        # fleet's own rule, Fleet.report_changes)
+        battery, location, status = report.battery, report.location, report.status
         if vehicle.canceling:
             for canceled in list(vehicle.canceling):
                 if mapping.progress(data, canceled).kind == "canceled":

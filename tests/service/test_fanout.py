@@ -1,0 +1,148 @@
+"""One read of the log per commit, fanned out to every follower of the process: many
+followers cost one read, a follower resuming from an old ``seq`` gets the history then
+the live events with no gap and no repeat, and one that does not read is dropped with
+``too_slow`` (naming where to resume) while the others go on."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+
+import httpx
+import pytest
+
+from socm.client import FleetClient, ServiceError
+from socm.core.errors import InputError
+from socm.service import FleetStore
+from socm.service.store import follow as follow_module
+from socm.service.store.follow import Hub
+
+
+@pytest.fixture
+def store(tmp_path, paper_file):
+    store = FleetStore(f"sqlite:///{tmp_path / 'fleet.db'}")
+    store.open(paper_file.read_bytes(), "paper.npz")
+    yield store
+    store.close()
+
+
+def submit(store: FleetStore, n: int = 1) -> None:
+    for _ in range(n):
+        store.write(lambda fleet, now: (None, fleet.submit({"task": "Door"}, now)[1]))
+
+
+async def collect(stream, into: list[int], until: int) -> None:
+    async for batch in stream:
+        into.extend(e["seq"] for e in batch)
+        if into and into[-1] >= until:
+            return
+
+
+def test_fifty_followers_cost_one_read_per_commit(store, monkeypatch):
+    reads = []
+    real = store.events_after
+    monkeypatch.setattr(store, "events_after",
+                        lambda *a, **k: reads.append(a) or real(*a, **k))
+
+    async def run() -> list[list[int]]:
+        stopping = asyncio.Event()
+        start = store.fleet.seq
+        got: list[list[int]] = [[] for _ in range(50)]
+        followers = [asyncio.create_task(collect(follow_module.follow(store, start, stopping),
+                                                 seqs, start + 3)) for seqs in got]
+        await asyncio.sleep(0.1)  # every one joined, and the hub idles
+        reads.clear()
+        submit(store, 3)  # (each submission: task_submitted, more when dispatched)
+        await asyncio.wait_for(asyncio.gather(*followers), 5)
+        stopping.set()
+        return got
+
+    got = asyncio.run(run())
+    assert all(seqs[:3] == got[0][:3] for seqs in got)
+    assert got[0][0] == got[0][1] - 1 == got[0][2] - 2
+    # three commits, read at most once each (plus the hub's polls meanwhile), not 50x
+    assert len(reads) <= 10
+
+
+def test_a_follower_from_an_old_seq_gets_history_then_live_with_no_gap(store):
+    submit(store, 40)
+    first = store.fleet.seq
+
+    async def run() -> list[int]:
+        stopping = asyncio.Event()
+        seqs: list[int] = []
+        # another follower keeps the hub live, ahead of the one resuming
+        ahead = asyncio.create_task(collect(follow_module.follow(store, first, stopping),
+                                            [], 10**9))
+        await asyncio.sleep(0.05)
+        submit(store, 5)
+        late = asyncio.create_task(collect(follow_module.follow(store, 3, stopping), seqs,
+                                           first + 10))
+        await asyncio.sleep(0)
+        submit(store, 10)
+        await asyncio.wait_for(late, 5)
+        stopping.set()
+        await ahead
+        return seqs
+
+    seqs = asyncio.run(run())
+    assert seqs == list(range(4, seqs[-1] + 1))
+
+
+def test_a_follower_that_does_not_read_is_dropped_and_the_others_go_on(store):
+    async def run() -> tuple[InputError, list[int], int]:
+        stopping = asyncio.Event()
+        hub = Hub(store, buffer=20)
+        start = store.fleet.seq
+        slow = hub.follow(start, stopping)
+        fast: list[int] = []
+        first = asyncio.create_task(anext(slow))  # (a follower joins when first asked)
+        reader = asyncio.create_task(collect(hub.follow(start, stopping), fast, 10**9))
+        await asyncio.sleep(0.05)
+        submit(store)
+        seen = (await asyncio.wait_for(first, 5))[-1]["seq"]
+        for _ in range(30):  # the slow one reads nothing while more than 20 events pass
+            submit(store)
+            await asyncio.sleep(0.005)
+        await asyncio.sleep(0.2)
+        try:
+            await anext(slow)
+        except InputError as exc:
+            error = exc
+        stopping.set()
+        await reader
+        return error, fast, seen
+
+    error, fast, seen = asyncio.run(run())
+    assert error.code == "too_slow" and error.loc == ("after",)
+    assert f"reconnect with after={seen}" in str(error)
+    assert fast == list(range(fast[0], fast[-1] + 1)) and len(fast) >= 31
+
+
+def test_the_client_reconnects_after_too_slow_from_the_last_event_it_saw():
+    asked: list[str] = []
+    event = {"seq": 0, "type": "task_canceled", "unix_millis_time": 0, "robot": None,
+             "task": "task-1", "reason": "", "data": {}}
+
+    def answer(request: httpx.Request) -> httpx.Response:
+        after = int(request.url.params["after"])
+        asked.append(request.url.params["after"])
+        lines = [f"id: {s}\nevent: task_canceled\ndata: "
+                 f"{json.dumps({**event, 'seq': s})}\n\n"
+                 for s in range(after + 1, after + 3)]
+        if after == 0:  # the first stream ends: too slow
+            lines.append('event: error\ndata: {"code": "too_slow", "loc": ["after"], '
+                         '"message": "reconnect with after=2"}\n\n')
+        return httpx.Response(200, headers={"content-type": "text/event-stream"},
+                              text="".join(lines))
+
+    client = FleetClient("http://fleet", token="t", transport=httpx.MockTransport(answer))
+    got = []
+    for e in client.events(0, follow=True):
+        got.append(e["seq"])
+        if len(got) == 4:
+            break
+    assert got == [1, 2, 3, 4] and asked == ["0", "2"]
+    with pytest.raises(ServiceError) as info:  # not following: the error is the caller's
+        list(client.events(0))
+    assert info.value.code == "too_slow"

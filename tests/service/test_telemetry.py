@@ -1,0 +1,62 @@
+"""Heartbeats are not history: a robot's battery and location are current state, kept in
+the heartbeats table (written with the other heartbeats, off the write lock), not one
+event per report; a battery crossing a tenth of a charge is an event. A store opened
+again, or another process's, sees the latest battery and location."""
+
+from __future__ import annotations
+
+import pytest
+
+from socm.service import FleetStore
+
+
+@pytest.fixture
+def url(tmp_path, paper_file):
+    url = f"sqlite:///{tmp_path / 'fleet.db'}"
+    store = FleetStore(url)
+    store.open(paper_file.read_bytes(), "paper.npz")
+    store.close()
+    return url
+
+
+def test_reports_of_battery_and_location_are_state_not_events(url):
+    store = FleetStore(url)
+    store.open()
+    store.report("Robot #1", status="idle", battery=0.95, location={"x": 0.0, "y": 0.0})
+    first = store.fleet.seq
+    for i in range(1, 200):  # a robot driving, its battery draining within 90-100 %
+        robot = store.report("Robot #1", battery=0.95 - i / 10_000,
+                             location={"x": i / 10, "y": 1.0})
+        assert robot["battery"] == pytest.approx(0.95 - i / 10_000)
+    assert store.fleet.seq == first  # no event, no commit
+    assert store.fleet.robots["Robot #1"].location == {"x": 19.9, "y": 1.0}
+    store.report("Robot #1", battery=0.89, location={"x": 20.0, "y": 1.0})  # below 90 %
+    [event] = store.events_after(first)
+    assert event["type"] == "robot_reported"
+    assert event["data"] == {"battery": 0.89, "location": {"x": 20.0, "y": 1.0}}
+    store.report("Robot #1", battery=0.88, location={"x": 25.0, "y": 1.0})
+    store.flush_heartbeats()  # (the sweeper does, every period)
+
+    other = FleetStore(url)  # another process, or this one started again
+    other.open()
+    robot = other.fleet.robots["Robot #1"]
+    assert (robot.battery, robot.location) == (0.88, {"x": 25.0, "y": 1.0})
+    store.report("Robot #1", battery=0.87, location={"x": 30.0, "y": 2.0})
+    store.flush_heartbeats()
+    other.sweep()  # reads every robot's last heartbeat
+    robot = other.fleet.robots["Robot #1"]
+    assert (robot.battery, robot.location) == (0.87, {"x": 30.0, "y": 2.0})
+    other.close()
+    store.close()
+
+
+def test_a_report_that_is_an_event_carries_the_battery_and_location_then(url):
+    store = FleetStore(url)
+    store.open()
+    store.report("Robot #2", status="idle", battery=0.5)
+    seq = store.fleet.seq
+    store.report("Robot #2", status="charging", battery=0.52, location={"x": 3.0, "y": 4.0})
+    [event] = store.events_after(seq)
+    assert event["data"] == {"status": "charging", "battery": 0.52,
+                             "location": {"x": 3.0, "y": 4.0}}
+    store.close()
