@@ -71,7 +71,9 @@ TokenOpt = Annotated[str | None, typer.Option("--token", envvar="SOCM_TOKEN", sh
 token_app = typer.Typer(no_args_is_help=True, help="Tokens of the fleet service.")
 task_app = typer.Typer(no_args_is_help=True, help="Tasks of a running fleet service.")
 robot_app = typer.Typer(no_args_is_help=True, help="Robots of a running fleet service.")
+db_app = typer.Typer(no_args_is_help=True, help="The fleet service's database.")
 app.add_typer(token_app, name="token")
+app.add_typer(db_app, name="db")
 app.add_typer(task_app, name="task")
 app.add_typer(robot_app, name="robot")
 
@@ -205,8 +207,38 @@ def token_revoke_cmd(
         out.print(f"revoked {r['role']} token '{r['name']}' ({r['prefix'] or 'no prefix'})")
 
 
+@db_app.command("snapshot")
+def db_snapshot_cmd(db: DbOpt = DEFAULT_DB) -> None:
+    """Write a snapshot of the fleet now (the service writes one every 10,000 events or
+    5 minutes by itself): start-up replays only the events after the latest."""
+    with _at_options(), _token_store(db) as store:
+        store.open()
+        seq = store.save_snapshot()
+    out.print(f"snapshot of the fleet as of event {seq}")
+
+
+@db_app.command("compact")
+def db_compact_cmd(
+    keep: Annotated[str, typer.Option(help="Keep the events of this long ago and since: "
+                                           "30d, 12h (s, m, h, d or w).")],
+    db: DbOpt = DEFAULT_DB,
+) -> None:
+    """Delete the events older than --keep that the latest snapshot holds (a snapshot is
+    written first): never those after it. Tasks whose events go are no longer found
+    once the service no longer holds them (the latest 1,000 ended, and all open ones,
+    it does); streams resume from the oldest event kept."""
+    tokens = _extra("socm.service.store.tokens")
+    with _at_options():
+        seconds = tokens.parse_duration(keep, ("keep",), "--keep")
+        with _token_store(db) as store:
+            store.open()
+            gone = store.compact(seconds)
+    out.print(f"deleted {gone['events']} event(s) and {gone['snapshots']} older "
+              "snapshot(s)")
+
+
 _TOKEN_LOCS = {"db": "--db", "robot": "--robot", "name": "--name", "expires": "--expires",
-               "token": "NAME|PREFIX"}
+               "token": "NAME|PREFIX", "keep": "--keep"}
 
 
 @contextmanager

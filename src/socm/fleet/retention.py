@@ -27,7 +27,7 @@ class Retention:
         self.load_task = load_task
         self.find_request = find_request
         self.forgot_requests = False  # has a request id left memory (ask find_request)?
-        self._finished: deque[str] = deque()  # ended tasks held, the first ended first
+        self.finished: deque[str] = deque()  # ended tasks held, the first ended first
 
     def retire(self, task_id: str, tasks: dict[str, TaskState],
                by_request: dict[str, str]) -> None:
@@ -35,9 +35,9 @@ class Retention:
         ``tasks`` (and its request id ``by_request``, when ``find_request`` finds it)."""
         if self.keep_finished is None:
             return
-        self._finished.append(task_id)
-        while len(self._finished) > self.keep_finished:
-            gone = tasks.pop(self._finished.popleft())
+        self.finished.append(task_id)
+        while len(self.finished) > self.keep_finished:
+            gone = tasks.pop(self.finished.popleft())
             if self.find_request is not None and gone.request_id is not None:
                 del by_request[gone.request_id]  # find_request finds it from now on
                 self.forgot_requests = True

@@ -246,6 +246,7 @@ def _sweep(store: FleetStore, period: float, done: threading.Event) -> None:
     while not done.wait(period):
         try:
             store.sweep()
+            store.keep_snapshot()
             store.checkpoint()
         except InputError as exc:  # the database is down: try again next period
             log.warning("sweep skipped: %s", exc)

@@ -1,10 +1,11 @@
 """The service's tables (SQLAlchemy 2 Core), as the migrations build them.
 
 The event log is the truth: ``events`` holds every change of the fleet, in
-the order it was committed (``seq``); a process rebuilds its fleet by
-replaying it. Beside it: ``requests`` (a task's ``request_id``, so a retry
-finds a task the fleet no longer holds in memory), ``heartbeats`` (a robot's
-last report, which needs no event when nothing else changed), ``tokens``
+the order it was committed (``seq``); a process rebuilds its fleet from the
+latest of the ``snapshots`` and the events after it (or the whole log). Beside
+it: ``requests`` (a task's ``request_id``, so a retry finds a task the fleet no
+longer holds in memory), ``heartbeats`` (a robot's last report, its battery and
+location: current state, which needs no event), ``tokens``
 (hashes only, and a short prefix to name a token by; revoked ones stay listed),
 ``models`` (the model files served, newest last) and ``transports`` (what a
 transport's leading process sees, such as the VDA 5050 vehicles, for any process
@@ -18,8 +19,8 @@ import hashlib
 
 import sqlalchemy as sa
 
-__all__ = ["events", "heartbeats", "metadata", "models", "request_key", "requests", "tokens",
-           "transports"]
+__all__ = ["events", "heartbeats", "metadata", "models", "request_key", "requests",
+           "snapshots", "tokens", "transports"]
 
 metadata = sa.MetaData()
 
@@ -47,6 +48,14 @@ heartbeats = sa.Table(
     sa.Column("last_report", sa.Float, nullable=False),
     sa.Column("battery", sa.Float, nullable=True),  # as last reported (0005)
     sa.Column("location", sa.JSON, nullable=True),
+)
+#: The fleet's state as of the event ``seq`` (:mod:`socm.fleet.snapshot`, as JSON text:
+#: encoded outside the fleet's lock), the newest last; any may be deleted.
+snapshots = sa.Table(
+    "snapshots", metadata,
+    sa.Column("seq", _Seq, primary_key=True, autoincrement=False),
+    sa.Column("time", sa.Float, nullable=False),
+    sa.Column("data", sa.Text, nullable=False),
 )
 tokens = sa.Table(
     "tokens", metadata,

@@ -16,14 +16,16 @@ after it changed the fleet in memory (a database error at commit), the
 process rebuilds the fleet from the log before anything else reads it.
 
 :class:`FleetStore` composes the parts, a module each: :mod:`.events` (the
-log), :mod:`.models` (model files), :mod:`.tokens`, :mod:`.telemetry`
-(heartbeats), :mod:`.locking` (the locks) and :mod:`.dialect` (what differs
-between SQLite and PostgreSQL, chosen once from the URL).
+log), :mod:`.snapshots` (the fleet's state every so often, so start-up replays
+only the tail; and compaction), :mod:`.models` (model files), :mod:`.tokens`,
+:mod:`.telemetry` (heartbeats), :mod:`.locking` (the locks) and :mod:`.dialect`
+(what differs between SQLite and PostgreSQL, chosen once from the URL).
 """
 
 from __future__ import annotations
 
 import contextlib
+import json
 import logging
 import threading
 import time
@@ -35,7 +37,8 @@ import sqlalchemy as sa
 from ...core.allocation import Allocator
 from ...core.errors import InputError
 from ...core.names import clean_name, unknown
-from ...fleet import Event, EventType, Fleet, TaskState
+from ...fleet import Event, EventType, Fleet, FleetError, TaskState
+from ...fleet.snapshot import restore, take
 from ...io.modelfile import read_model_bytes
 from .. import db
 from ..auth import Principal
@@ -45,6 +48,7 @@ from . import models
 from .dialect import dialect_for
 from .events import EventLog
 from .locking import Guard, Unavailable, WriteLock
+from .snapshots import SNAPSHOT_EVENTS, SNAPSHOT_SECONDS, Snapshots
 from .telemetry import Heartbeats
 from .tokens import MAX_LIFETIME, Tokens
 
@@ -76,6 +80,7 @@ class FleetStore:
         # (expiry is the wall clock's: a date, whatever the clock did since the start)
         self.tokens = Tokens(clock if clock is not None else time.time)
         self.heartbeats = Heartbeats(self.dialect)
+        self.snapshots = Snapshots()
         self._lock = WriteLock(self.write_engine, self.dialect)
         mutex = threading.RLock()
         self._exclusive = Guard(mutex)  # one fleet operation at a time in this process
@@ -224,6 +229,11 @@ class FleetStore:
         with self._exclusive:
             self.tokens.flush(self._lock.transaction)
 
+    def keep_snapshot(self) -> None:
+        """A snapshot, when one is due (:meth:`snapshot_due`): the sweeper asks."""
+        if self.snapshot_due():
+            self.save_snapshot()
+
     def sweep(self) -> list[Event]:
         """Robots silent too long go offline, due tasks go out: :meth:`Fleet.sweep`,
         after reading every robot's last heartbeat (another process may have had it).
@@ -263,6 +273,40 @@ class FleetStore:
             self.dialect.checkpoint(self.read_engine)
         with self._exclusive:
             self.dialect.checkpoint(self.read_engine)
+
+    # -- snapshots and compaction ----------------------------------------------------------
+    def snapshot_due(self) -> bool:
+        """Have :data:`SNAPSHOT_EVENTS` events passed since the latest snapshot, or any in
+        :data:`SNAPSHOT_SECONDS`? (No I/O: the sweeper asks every period.)"""
+        behind = self.fleet.seq - self.snapshots.seq
+        return behind >= SNAPSHOT_EVENTS or (
+            behind > 0 and self.clock() - self.snapshots.at >= SNAPSHOT_SECONDS)
+
+    def save_snapshot(self) -> int:
+        """Write the fleet's state as a snapshot (:mod:`socm.fleet.snapshot`); returns
+        the ``seq`` it stands for. Taken under the fleet's lock (a copy in memory),
+        encoded beside the requests, written in a moment of the write lock."""
+        with self._exclusive:
+            data = take(self.fleet)
+            data["model_id"] = self.model_id
+        text = json.dumps(data, separators=(",", ":"))
+        with self._exclusive, self._lock.transaction() as conn:
+            self.snapshots.insert(conn, data["seq"], self.clock(), text)
+        return int(data["seq"])
+
+    def compact(self, keep: float) -> dict[str, int]:
+        """Delete the events older than ``keep`` seconds that the latest snapshot stands
+        for (never one after it, nor the one it names), and the older snapshots; a
+        snapshot is written first when the log has grown since the latest. Returns
+        how many events and snapshots went. The tasks whose events went are no longer
+        found once they leave memory."""
+        if not keep >= 0:
+            raise InputError(f"keep must be a duration >= 0, got {keep!r}", ("keep",),
+                             code="out_of_range")
+        if self.fleet.seq > self.snapshots.seq:
+            self.save_snapshot()
+        with self._exclusive, self._lock.transaction() as conn:
+            return self.snapshots.compact(conn, self.clock() - keep)
 
     def events_after(self, seq: int, limit: int = 500, task: str | None = None) -> list[dict]:
         """Stored events with ``seq`` above ``seq`` (of one ``task``), oldest first (no
@@ -406,14 +450,31 @@ class FleetStore:
                 robot.last_report = max(self.clock(), robot.last_report)
 
     def _rebuild(self, grace: bool = False) -> None:
-        """The fleet from the whole log (on opening, and after a failed write). With
-        ``grace``, every robot not offline has a full heartbeat timeout to report again."""
+        """The fleet from the latest snapshot and the events after it, or from the whole
+        log (on opening, and after a failed write). With ``grace``, every robot not
+        offline has a full heartbeat timeout to report again."""
         with self.read_engine.connect() as conn:
-            self.model_id = self.log.last_model_id(conn)
-            fleet = Fleet(models.load(conn, self.model_id), self.heartbeat_timeout,
-                          speed=self.speed, keep_finished=KEEP_FINISHED,
-                          load_task=self._stored_task, find_request=self._stored_request)
-            self.log.replay(conn, fleet)
+            snapshot = self.snapshots.latest(conn)
+            model_id = self.log.last_model_id(
+                conn, None if snapshot is None else snapshot.get("model_id"))
+            self.model_id = model_id
+            model = models.load(conn, model_id)
+
+            def new() -> Fleet:
+                return Fleet(model, self.heartbeat_timeout, speed=self.speed,
+                             keep_finished=KEEP_FINISHED, load_task=self._stored_task,
+                             find_request=self._stored_request)
+            fleet, after = new(), 0
+            if snapshot is not None:
+                try:
+                    restore(fleet, snapshot)
+                    after = fleet.seq
+                except (ValueError, KeyError, TypeError) as exc:  # the whole log, then
+                    logging.getLogger("socm.service").warning(
+                        "snapshot at seq %s not read (%s): replaying the log",
+                        snapshot.get("seq"), exc)
+                    fleet = new()
+            self.log.replay(conn, fleet, after)
             self.heartbeats.refresh(conn, fleet.robots)
         self._fleet = fleet
         if grace:  # (from now on this clock: a stamp of another clock may be ahead)
@@ -423,9 +484,14 @@ class FleetStore:
                     robot.last_report = now
 
     def _stored_task(self, task_id: str) -> TaskState:
-        """A task the fleet no longer holds, from its events (by the index on ``task``)."""
+        """A task the fleet no longer holds, from its events (by the index on ``task``);
+        one whose events were compacted away is not found."""
         with self.read_engine.connect() as conn:
-            return TaskState.replayed(self.log.read(conn, task=task_id))
+            events = self.log.read(conn, task=task_id)
+        if not events or events[0].type != EventType.TASK_SUBMITTED:
+            raise FleetError(f"no task '{task_id}' (its events were compacted away)",
+                             ("tasks", task_id), code="not_found")
+        return TaskState.replayed(events)
 
     def _stored_request(self, request_id: str) -> str | None:
         """The task a ``request_id`` made, for a task the fleet no longer holds. A

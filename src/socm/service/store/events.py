@@ -53,17 +53,24 @@ class EventLog:
         """Events with ``seq`` above ``after`` (of one ``task``), oldest first."""
         return [_event(row) for row in self.dialect.events(conn, after, task, limit)]
 
-    def replay(self, conn: sa.Connection, fleet: Fleet) -> None:
-        """Apply the whole log to ``fleet``, oldest first (read as it is applied)."""
-        for row in conn.execute(sa.select(db.events).order_by(db.events.c.seq)):
+    def replay(self, conn: sa.Connection, fleet: Fleet, after: int = 0) -> None:
+        """Apply the log after ``after`` to ``fleet``, oldest first (read as it is
+        applied)."""
+        for row in conn.execute(sa.select(db.events).where(db.events.c.seq > after)
+                                .order_by(db.events.c.seq)):
             fleet.apply(_event(row))
 
-    def last_model_id(self, conn: sa.Connection) -> int:
-        """The model the latest ``model_changed`` event switched to."""
+    def last_model_id(self, conn: sa.Connection, otherwise: int | None = None) -> int:
+        """The model the latest ``model_changed`` event switched to (``otherwise``, a
+        snapshot's, when compaction left none)."""
         data = conn.execute(sa.select(db.events.c.data).where(
             db.events.c.type == "model_changed").order_by(db.events.c.seq.desc())
-            .limit(1)).scalar_one()
-        return data["model_id"]
+            .limit(1)).scalar()
+        if data is None:
+            if otherwise is None:
+                raise RuntimeError("the log names no model, and no snapshot does")
+            return otherwise
+        return int(data["model_id"])
 
     def request_task(self, conn: sa.Connection, request_id: str) -> str | None:
         """The task ``request_id`` made, from the ``requests`` table."""

@@ -49,9 +49,10 @@ _UNITS = {"s": 1, "m": 60, "h": 3600, "d": 86400, "w": 7 * 86400}
 _DURATION = re.compile(r"([0-9]{1,12})\s*([smhdw])")
 
 
-def parse_duration(text: str, loc: Loc = ("expires",)) -> float:
+def parse_duration(text: str, loc: Loc = ("expires",), what: str = "a token's lifetime"
+                   ) -> float:
     """``"30d"``, ``"12h"``, ``"15m"``, ``"90s"`` or ``"2w"`` in seconds; at most
-    :data:`MAX_LIFETIME`, more than none."""
+    :data:`MAX_LIFETIME`, more than none (``what``: the duration's name, in errors)."""
     found = _DURATION.fullmatch(text.strip().lower()) if isinstance(text, str) else None
     if found is None:
         raise InputError(f"{describe_value(text)} is not a duration: give a whole number "
@@ -59,7 +60,7 @@ def parse_duration(text: str, loc: Loc = ("expires",)) -> float:
                          code="invalid_input")
     seconds = float(int(found[1]) * _UNITS[found[2]])
     if not 0 < seconds <= MAX_LIFETIME:
-        raise InputError(f"a token's lifetime must be more than none and at most 3650d, "
+        raise InputError(f"{what} must be more than none and at most 3650d, "
                          f"got {text.strip()}", loc, code="out_of_range")
     return seconds
 
