@@ -28,7 +28,7 @@ from __future__ import annotations
 import json
 import time
 import uuid
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from functools import cache
 from typing import Any
 
@@ -60,19 +60,40 @@ class ServiceError(InputError):
 
 
 class FleetClient:
-    """The service at ``url`` with the bearer ``token``; a submission that gets no
-    answer is sent again ``retries`` more times, with the same ``request_id``."""
+    """The service at ``url`` (or at any of ``urls``: processes of one fleet) with the
+    bearer ``token``; a submission that gets no answer is sent again ``retries`` more
+    times, with the same ``request_id``.
 
-    def __init__(self, url: str, token: str | None, *, timeout: float = 10.0,
+    With several ``urls`` the client keeps to one until it cannot reach it, then
+    moves to the next: a request that never reached a service (refused, or no
+    connection made in time) goes to the next at once, whatever it was; one that
+    may have reached it and got no answer goes on to the next only if it is safe to
+    repeat (a read, or a submission, whose ``request_id`` makes it one task)."""
+
+    def __init__(self, url: str | None = None, token: str | None = None, *,
+                 urls: Sequence[str] | None = None, timeout: float = 10.0,
                  transport: httpx.BaseTransport | None = None, retries: int = 2):
+        if (url is None) == (urls is None) or (urls is not None and not urls):
+            raise ValueError("give url, or urls (one or more), not both")
         headers = {"Authorization": f"Bearer {token}"} if token else {}
-        self.url = url.rstrip("/")
+        self.urls = [u.rstrip("/") for u in ([url] if url is not None else urls or [])]
         self.retries = retries
-        self._http = httpx.Client(base_url=self.url, headers=headers, timeout=timeout,
-                                  transport=transport)
+        self._clients = [httpx.Client(base_url=u, headers=headers, timeout=timeout,
+                                      transport=transport) for u in self.urls]
+        self._at = 0  # the service in use
+
+    @property
+    def url(self) -> str:
+        """The URL of the service in use."""
+        return self.urls[self._at]
+
+    @property
+    def _http(self) -> httpx.Client:
+        return self._clients[self._at]
 
     def close(self) -> None:
-        self._http.close()
+        for client in self._clients:
+            client.close()
 
     def __enter__(self) -> FleetClient:
         return self
@@ -150,15 +171,21 @@ class FleetClient:
     def events(self, after: int = 0, *, follow: bool = False) -> Iterator[dict]:
         """Events after ``after``, oldest first; ``follow`` keeps waiting for new ones
         (and reconnects, after the last event seen, when the service ends the stream
-        because this reader fell behind: ``too_slow``)."""
+        because this reader fell behind: ``too_slow``). With several :attr:`urls`, a
+        service that cannot be reached, or goes away mid-stream, is left for the
+        next, from the last event seen."""
+        moved = 0  # services tried since the last event (with several urls)
         while True:
             try:
                 for event in self._events(after, follow):
-                    after = event["seq"]
+                    after, moved = event["seq"], 0
                     yield event
                 return
             except ServiceError as exc:
-                if not (follow and exc.code == "too_slow"):
+                if exc.code == "unreachable" and moved + 1 < len(self.urls):
+                    moved += 1  # the next service, from the last event seen
+                    self._at = (self._at + 1) % len(self.urls)
+                elif not (follow and exc.code == "too_slow"):
                     raise
 
     def _events(self, after: int, follow: bool) -> Iterator[dict]:
@@ -192,17 +219,9 @@ class FleetClient:
     def _call(self, method: str, path: str, *, expect: Any = None, attempts: int = 1,
               **kwargs: Any) -> Any:
         """One call, its answer checked to be an ``expect`` (``None``: no body);
-        ``attempts`` > 1 (a request safe to repeat): sent again while it gets no answer."""
-        for attempt in range(attempts):
-            try:
-                resp = self._http.request(method, path, **kwargs)
-                break
-            except _RETRIED as exc:
-                if attempt + 1 == attempts:
-                    raise _unreachable(self.url, exc, attempts) from None
-                time.sleep(RETRY_DELAY * 2 ** attempt)
-            except httpx.TransportError as exc:
-                raise _unreachable(self.url, exc) from None
+        ``attempts`` > 1 (a request safe to repeat): sent again while it gets no answer,
+        to each service of :attr:`urls` in turn, then after a pause, round after round."""
+        resp = self._sent(method, path, attempts, kwargs)
         _answered(resp)
         if expect is None:
             return None
@@ -210,6 +229,31 @@ class FleetClient:
             raise _not_a_service(resp, f"{resp.headers.get('content-type') or 'a body'} "
                                  "where JSON was due")
         return _checked(resp, _parsed(resp, resp.text), expect)
+
+
+    def _sent(self, method: str, path: str, attempts: int, kwargs: dict[str, Any]
+              ) -> httpx.Response:
+        safe = attempts > 1 or method == "GET"
+        tried = 0
+        for attempt in range(max(1, attempts)):
+            for _ in self.urls:
+                try:
+                    return self._http.request(method, path, **kwargs)
+                except (httpx.ConnectError, httpx.ConnectTimeout) as exc:
+                    failed: httpx.TransportError = exc  # (never reached it: any call moves)
+                except _RETRIED as exc:
+                    if not safe:
+                        raise _unreachable(self.url, exc) from None
+                    failed = exc
+                except httpx.TransportError as exc:
+                    raise _unreachable(self.url, exc) from None
+                tried += 1
+                if len(self.urls) > 1:
+                    self._at = (self._at + 1) % len(self.urls)
+            if attempt + 1 < attempts:
+                time.sleep(RETRY_DELAY * 2 ** attempt)
+        where = self.url if len(self.urls) == 1 else " nor ".join(self.urls)
+        raise _unreachable(where, failed, tried)
 
 
 def _given(**fields) -> dict:

@@ -146,3 +146,42 @@ def test_the_client_reconnects_after_too_slow_from_the_last_event_it_saw():
     with pytest.raises(ServiceError) as info:  # not following: the error is the caller's
         list(client.events(0))
     assert info.value.code == "too_slow"
+
+
+def test_a_client_of_several_urls_moves_on_when_one_cannot_be_reached():
+    """A call that never reached a service goes to the next at once; a submission that
+    got no answer is sent to the next with the same request id; a call that is not safe
+    to repeat and may have reached one is not sent again."""
+    seen: list[tuple[str, str, str]] = []
+    down = {"a"}
+
+    def answer(request: httpx.Request) -> httpx.Response:
+        host = request.url.host
+        seen.append((host, request.method, request.url.path))
+        if host in down:
+            raise httpx.ConnectError("refused", request=request)
+        if host == "c":
+            raise httpx.ReadTimeout("no answer", request=request)
+        if request.url.path == "/robots":
+            return httpx.Response(200, json=[])
+        body = json.loads(request.content)
+        return httpx.Response(201, json={"error": "unused", **body})
+
+    client = FleetClient(urls=["http://a", "http://b"], token="t",
+                         transport=httpx.MockTransport(answer))
+    assert client.list_robots() == [] and client.url == "http://b"
+    assert seen == [("a", "GET", "/robots"), ("b", "GET", "/robots")]
+    with pytest.raises(ValueError):
+        FleetClient("http://a", urls=["http://b"])
+    # a start that may have reached a service and got no answer is not sent again
+    cut = FleetClient(urls=["http://c", "http://b"], token="t",
+                      transport=httpx.MockTransport(answer))
+    seen.clear()
+    with pytest.raises(ServiceError) as info:
+        cut.start_task("task-1")
+    assert info.value.code == "unreachable" and seen == [("c", "POST", "/tasks/task-1/start")]
+    # every service down: one error naming them all
+    down.add("b")
+    with pytest.raises(ServiceError) as info:
+        client.list_robots()
+    assert "http://a nor http://b" in str(info.value)

@@ -4,6 +4,7 @@ PostgreSQL database never dispatch a robot twice; the fleet commands over HTTP."
 
 from __future__ import annotations
 
+import itertools
 import json
 import random
 import signal
@@ -17,7 +18,7 @@ import pytest
 from cli_helpers import run
 from service_helpers import PAPER_ROBOTS, Clock, Server, check_no_double_dispatch
 
-from socm.client import FleetClient
+from socm.client import FleetClient, ServiceError
 
 pytestmark = pytest.mark.slow  # every test starts socm serve in a subprocess
 
@@ -305,3 +306,80 @@ def test_any_request_id_finds_its_task_late_on_postgresql(paper_file, postgres, 
                 assert again.status_code == 200 and again.json() == before
     finally:
         store.close()
+
+
+@pytest.mark.postgres
+def test_failover_a_client_of_two_processes_loses_nothing_when_one_is_killed(
+        tmp_path, paper_file, postgres):
+    """Two processes on one PostgreSQL database; clients of both (``FleetClient(urls=)``)
+    under load; one is killed with SIGKILL: the clients go on with the other (the same
+    request ids again), nothing acknowledged is lost, no robot is booked twice, and the
+    survivor answers within 2 s of the kill."""
+    pg, _ = postgres
+    url = pg.database("failover")
+    first = Server(paper_file, url, tmp_path).start()
+    second = Server(paper_file, url, tmp_path).start()
+    token = first.token
+    urls = [first.url, second.url]
+    online(second.url, token)
+    acked: dict[str, str] = {}  # request id -> task id
+    answered: list[float] = []  # when each acknowledgement came
+    errors: list[str] = []
+    stop = threading.Event()
+
+    def submitter(k: int) -> None:
+        rng = random.Random(k)
+        with FleetClient(urls=urls, token=token, timeout=5) as client:
+            for i in itertools.count():
+                if stop.is_set():
+                    return
+                rid = f"f{k}-{i}"
+                try:
+                    task = client.submit_task(task=rng.choice(TASKS), request_id=rid)
+                except ServiceError as exc:
+                    errors.append(f"{rid}: {exc}")
+                    return
+                acked[rid] = task["booking"]["id"]
+                answered.append(time.monotonic())
+
+    def robots() -> None:
+        with FleetClient(urls=list(reversed(urls)), token=token, timeout=5) as client:
+            while not stop.is_set():
+                try:
+                    for t in client.list_tasks(status=["dispatched", "underway"]):
+                        if t["status"] == "dispatched":
+                            client.start_task(t["booking"]["id"])
+                        else:
+                            client.complete_task(t["booking"]["id"])
+                except ServiceError:  # (a call cut by the kill, or a task moved on)
+                    time.sleep(0.05)
+
+    threads = [threading.Thread(target=submitter, args=(k,)) for k in range(3)]
+    threads.append(threading.Thread(target=robots))
+    try:
+        for t in threads:
+            t.start()
+        time.sleep(2.0)
+        before = len(acked)
+        killed = time.monotonic()
+        first.kill(signal.SIGKILL)
+        time.sleep(2.5)
+        stop.set()
+        for t in threads:
+            t.join(timeout=30)
+        assert not errors, errors[:3]
+        assert before > 20 and len(acked) > before + 20
+        assert min(t for t in answered if t > killed) - killed < 2.0
+        with FleetClient(second.url, token) as client:
+            for rid, task_id in acked.items():  # each acknowledged task is there
+                assert client.get_task(task_id)["booking"]["request_id"] == rid
+            events = list(client.events(0))
+        tasks = {e["task"] for e in events if e["type"] == "task_submitted"}
+        assert set(acked.values()) <= tasks
+        submitted = [e["data"]["request_id"] for e in events if e["type"] == "task_submitted"]
+        assert len(submitted) == len(set(submitted))  # no request made two tasks
+        check_no_double_dispatch(events)
+    finally:
+        stop.set()
+        first.kill(signal.SIGKILL)
+        second.kill(signal.SIGTERM)

@@ -64,7 +64,9 @@ class VdaVersion(StrEnum):
 
 DbOpt = Annotated[str, typer.Option("--db", help="Database URL: sqlite:///PATH or "
                                                  "postgresql+psycopg://USER@HOST/DB.")]
-UrlOpt = Annotated[str, typer.Option("--url", envvar="SOCM_URL", help="The service's URL.")]
+UrlOpt = Annotated[str, typer.Option("--url", envvar="SOCM_URL", help=(
+    "The service's URL; several, comma-separated (processes of one fleet), are tried "
+    "in turn when one cannot be reached."))]
 TokenOpt = Annotated[str | None, typer.Option("--token", envvar="SOCM_TOKEN", show_default=False,
                                               help="A bearer token (socm token create).")]
 
@@ -88,7 +90,10 @@ def _extra(module: str) -> ModuleType:
 
 
 def _client(url: str, token: str | None):
-    return _extra("socm.client").FleetClient(url, token)
+    """A client of ``url``, or of each of its comma-separated URLs (processes of one
+    fleet: the next is tried when one cannot be reached)."""
+    urls = [u.strip() for u in url.split(",") if u.strip()]
+    return _extra("socm.client").FleetClient(urls=urls or [url], token=token)
 
 
 @app.command("serve")
