@@ -200,7 +200,34 @@ def followers(url: str, token: str, n: int) -> None:
     asyncio.run(main())
 
 
-async def run(url: str, token: str, robots: list[str], task_ids: list[str], args) -> None:
+async def queue_the_undoable(client: Client, n: int, features: list[str]) -> None:
+    """``n`` tasks that wait in the queue for good: each needs every feature in full
+    (policy ``refuse``), which only a robot that is offline has."""
+    await client.call("POST", "/robots", {"name": "spare", "capabilities": features})
+    await client.call("PUT", "/robots/spare/state", {"status": "offline"})
+    body = {"requires": features, "policy": "refuse"}
+
+    async def some(k: int) -> None:
+        for i in range(k, n, 64):
+            status, task = await client.call("POST", "/tasks", {**body, "request_id": f"q{i}"})
+            assert status in (200, 201) and task["status"] == "queued", task
+    t = time.perf_counter()
+    await asyncio.gather(*(some(k) for k in range(64)))
+    print(f"queued {n:,} tasks only the offline robot could do, in "
+          f"{time.perf_counter() - t:.0f} s", flush=True)
+
+
+async def read_robots(client: Client, into: list[float], fleet: Fleet) -> None:
+    """``GET /robots`` ten times a second, as a dashboard polls it."""
+    while fleet.running:
+        t = time.perf_counter()
+        await client.call("GET", "/robots")
+        into.append(time.perf_counter() - t)
+        await asyncio.sleep(0.1)
+
+
+async def run(url: str, token: str, robots: list[str], task_ids: list[str],
+              features: list[str], args) -> None:
     client = Client(url, token, args.connections)
     await client.open()
     readers = None
@@ -212,22 +239,28 @@ async def run(url: str, token: str, robots: list[str], task_ids: list[str], args
     fleet = Fleet(client, robots, task_ids, args.task_seconds)
     for name in robots:  # online before the clock starts
         await client.call("PUT", f"/robots/{name}/state", {"status": "idle"})
+    if args.queued:
+        await queue_the_undoable(client, args.queued, features)
+    reads: list[float] = []
+    reader = asyncio.create_task(read_robots(client, reads, fleet))
     beats = [asyncio.create_task(fleet.heartbeat(n, i / len(robots)))
              for i, n in enumerate(robots)]
     await asyncio.sleep(1.5)
     number = 0
     best = previous = None
     print(f"{'tasks/s':>8} {'p50 ms':>8} {'p99 ms':>8} {'max ms':>8} {'beat p50':>9} "
-          f"{'beat p99':>9} {'assigned':>9} {'errors':>7}")
+          f"{'beat p99':>9} {'GET /robots p99':>16} {'assigned':>9} {'errors':>7}")
     for rate in args.rates:
         fleet.submits.clear()
         fleet.beats.clear()
+        reads.clear()
         fleet.assigned = fleet.errors = 0
         number = await fleet.at_rate(rate, args.seconds, number)
         subs, hb = fleet.submits, fleet.beats
         p99 = pct(subs, 99)
         print(f"{rate:>8g} {pct(subs, 50):>8.1f} {p99:>8.1f} {max(subs) * 1000:>8.1f} "
-              f"{pct(hb, 50):>9.1f} {pct(hb, 99):>9.1f} {fleet.assigned / len(subs):>9.0%} "
+              f"{pct(hb, 50):>9.1f} {pct(hb, 99):>9.1f} {pct(reads, 99):>16.1f} "
+              f"{fleet.assigned / len(subs):>9.0%} "
               f"{fleet.errors:>7}", flush=True)
         held = p99 <= P99_TARGET_MS and fleet.errors == 0 and fleet.assigned >= 0.99 * len(subs)
         if held and best == previous:  # the highest rate up to which every rate held
@@ -263,7 +296,7 @@ async def run(url: str, token: str, robots: list[str], task_ids: list[str], args
               f"{pct(drops, 99):.1f} ms, max {max(drops) * 1000:.1f} ms over {len(drops)} "
               f"drops ({moved} reassigned at once)")
     fleet.running = False
-    await asyncio.gather(*beats)
+    await asyncio.gather(*beats, reader)
     client.close()
     if readers is not None:
         readers.terminate()
@@ -281,6 +314,8 @@ def main() -> None:
     ap.add_argument("--drops", type=int, default=50)
     ap.add_argument("--connections", type=int, default=128)
     ap.add_argument("--workers", type=int, default=1)
+    ap.add_argument("--queued", type=int, default=0,
+                    help="tasks no online robot can do, queued before the rates")
     ap.add_argument("--followers", type=int, default=0,
                     help="event streams kept open and read throughout")
     ap.add_argument("--postgres", action="store_true", help="a throw-away PostgreSQL cluster")
@@ -305,7 +340,7 @@ def main() -> None:
     gc.disable()
     try:
         asyncio.run(run(server.url, server.token, [r.name for r in scn.robots],
-                        [t.id for t in scn.tasks], args))
+                        [t.id for t in scn.tasks], list(scn.feature_names), args))
     finally:
         server.kill()
         if pg:

@@ -5,16 +5,13 @@ at what changed, not at what waits."""
 from __future__ import annotations
 
 import pytest
+from fleet_commands import COMMAND, ROBOTS, run
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from socm.fleet import Fleet
 from socm.fleet.dispatch import LiveView
 from socm.planners.ranked import RankedPlanner
-
-FEATURES = ["Infrared", "Camera", "Pan-tilt", "Battery >3h", "Land", "Ultrasonic", "Arm",
-            "Mobile", "Deploy O2", "Fast", "Aquatic"]
-TASKS = ["Door", "PU", "Fire-D", "Stairs"]
 
 
 class ScanningPlanner(RankedPlanner):
@@ -40,55 +37,18 @@ def said(events) -> list[tuple]:
             for e in events]
 
 
-command = st.one_of(
-    st.tuples(st.just("submit"), st.sampled_from(TASKS + ["Arm+Aquatic", "Camera"]),
-              st.sampled_from(["allocate", "refuse", "coalition"]), st.integers(0, 2)),
-    st.tuples(st.sampled_from(["complete", "fail", "cancel", "start"]), st.integers(0, 40)),
-    st.tuples(st.just("report"), st.integers(0, 5),
-              st.sampled_from(["idle", "offline", "charging", "error"])),
-    st.tuples(st.just("capabilities"), st.integers(0, 5),
-              st.lists(st.sampled_from(FEATURES), min_size=1, max_size=4, unique=True)),
-)
-
-
 @settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.too_slow,
                                                                   HealthCheck.data_too_large])
-@given(robots=st.lists(st.lists(st.sampled_from(FEATURES), min_size=1, max_size=5,
-                                unique=True), min_size=1, max_size=6),
-       commands=st.lists(command, min_size=1, max_size=60))
+@given(robots=ROBOTS, commands=st.lists(COMMAND, min_size=1, max_size=60))
 def test_incremental_decisions_equal_a_scan_of_the_whole_queue(paper, robots, commands):
     incremental, scanning = fleets(paper, robots)
     for now, cmd in enumerate(commands, 1):
         results = []
         for fleet in (incremental, scanning):
-            results.append(said(_run(fleet, cmd, float(now))))
+            results.append(said(run(fleet, cmd, float(now))))
         assert results[0] == results[1], cmd
     assert {t.id: (t.status, t.assigned_to) for t in incremental.tasks.values()} == \
         {t.id: (t.status, t.assigned_to) for t in scanning.tasks.values()}
-
-
-def _run(fleet: Fleet, cmd: tuple, now: float):
-    kind = cmd[0]
-    if kind == "submit":
-        _, task, policy, priority = cmd
-        query = {"requires": task.split("+")} if "+" in task or task == "Camera" else task
-        return fleet.submit(query, now, policy=policy, priority=priority)[1]
-    if kind == "report":
-        names = sorted(fleet.robots)
-        return fleet.report(names[cmd[1] % len(names)], now, status=cmd[2])
-    if kind == "capabilities":
-        names = sorted(fleet.robots)
-        return fleet.report(names[cmd[1] % len(names)], now, capabilities=cmd[2])
-    held = sorted((t.id for t in fleet.tasks.values()
-                   if t.status in ("dispatched", "underway")), key=lambda i: int(i[5:]))
-    if kind == "cancel":
-        held += sorted(t.id for t in fleet.queue())
-    if not held:
-        return []
-    task_id = held[cmd[1] % len(held)]
-    if kind == "start":
-        return fleet.start(task_id, now) if fleet.tasks[task_id].status == "dispatched" else []
-    return getattr(fleet, kind)(task_id, now)
 
 
 def test_a_freed_robot_looks_only_at_the_kinds_it_could_serve(paper):

@@ -31,9 +31,11 @@ def submit(store: FleetStore, n: int = 1) -> None:
         store.write(lambda fleet, now: (None, fleet.submit({"task": "Door"}, now)[1]))
 
 
-async def collect(stream, into: list[int], until: int) -> None:
+async def collect(stream, into: list[int], until: int, events: list | None = None) -> None:
     async for batch in stream:
         into.extend(e["seq"] for e in batch)
+        if events is not None:
+            events.extend(batch)
         if into and into[-1] >= until:
             return
 
@@ -44,12 +46,15 @@ def test_fifty_followers_cost_one_read_per_commit(store, monkeypatch):
     monkeypatch.setattr(store, "events_after",
                         lambda *a, **k: reads.append(a) or real(*a, **k))
 
+    seen: list[dict] = []
+
     async def run() -> list[list[int]]:
         stopping = asyncio.Event()
         start = store.fleet.seq
         got: list[list[int]] = [[] for _ in range(50)]
-        followers = [asyncio.create_task(collect(follow_module.follow(store, start, stopping),
-                                                 seqs, start + 3)) for seqs in got]
+        followers = [asyncio.create_task(collect(
+            follow_module.follow(store, start, stopping), seqs, start + 3,
+            seen if k == 0 else None)) for k, seqs in enumerate(got)]
         await asyncio.sleep(0.1)  # every one joined, and the hub idles
         reads.clear()
         submit(store, 3)  # (each submission: task_submitted, more when dispatched)
@@ -60,8 +65,11 @@ def test_fifty_followers_cost_one_read_per_commit(store, monkeypatch):
     got = asyncio.run(run())
     assert all(seqs[:3] == got[0][:3] for seqs in got)
     assert got[0][0] == got[0][1] - 1 == got[0][2] - 2
-    # three commits, read at most once each (plus the hub's polls meanwhile), not 50x
-    assert len(reads) <= 10
+    # this process's own commits are handed over, not read: only the hub's idle polls
+    # read the log (a few in the test's tenth of a second), never one per follower
+    assert len(reads) <= 4
+    # and what they hand over is what the log holds
+    assert seen == store.events_after(seen[0]["seq"] - 1, limit=len(seen))
 
 
 def test_a_follower_from_an_old_seq_gets_history_then_live_with_no_gap(store):

@@ -214,8 +214,8 @@ def token_revoke_cmd(
 
 @db_app.command("snapshot")
 def db_snapshot_cmd(db: DbOpt = DEFAULT_DB) -> None:
-    """Write a snapshot of the fleet now (the service writes one every 10,000 events or
-    5 minutes by itself): start-up replays only the events after the latest."""
+    """Write a snapshot of the fleet now (the service writes one every 100,000 events or
+    10 minutes by itself): start-up replays only the events after the latest."""
     with _at_options(), _token_store(db) as store:
         store.open()
         seq = store.save_snapshot()

@@ -9,7 +9,6 @@ by hand is configured the same way::
 
 from __future__ import annotations
 
-import gc
 import hashlib
 import os
 from collections.abc import Callable
@@ -87,7 +86,6 @@ def serve(settings: Settings, say: Callable[[str], None] = print) -> None:
         say(f"socm: VDA 5050 {settings.vda_version} vehicles over {settings.mqtt} "
             f"(interface {settings.vda_interface})")
     if settings.workers == 1:
-        _settle()
         try:
             uvicorn.run(create_app(store, transports=running,
                                    stream_limits=settings.stream_limits()), **options)
@@ -109,15 +107,5 @@ def app_from_env() -> FastAPI:
     --workers N``, or one started by hand."""
     settings = Settings.load()
     store = open_store(settings)
-    app = create_app(store, transports=transports(settings, store),
-                     stream_limits=settings.stream_limits(), close_store=True)
-    _settle()
-    return app
-
-
-def _settle() -> None:
-    """What start-up made (the model, the fleet, the modules) kept out of the garbage
-    collector's full passes, which would otherwise walk it all every few thousand
-    allocations: a pause of tens of milliseconds in the middle of requests."""
-    gc.collect()
-    gc.freeze()
+    return create_app(store, transports=transports(settings, store),
+                      stream_limits=settings.stream_limits(), close_store=True)

@@ -25,11 +25,11 @@ only the tail; and compaction), :mod:`.models` (model files), :mod:`.tokens`,
 from __future__ import annotations
 
 import contextlib
-import json
 import logging
 import threading
 import time
 from collections.abc import Callable, Iterator
+from dataclasses import replace
 from typing import Any, TypeVar
 
 import sqlalchemy as sa
@@ -75,7 +75,7 @@ class FleetStore:
         self.write_engine, self.read_engine = self.dialect.engines()
         self._fleet: Fleet | None = None  # loaded by open
         self.model_id: int | None = None  # of the model the fleet allocates with
-        self._on_commit: dict[int, Callable[[], None]] = {}  # by id: what each wants told
+        self._on_commit: dict[int, Callable[[list[dict]], None]] = {}  # by id: who is told
         self.log = EventLog(self.dialect)
         # (expiry is the wall clock's: a date, whatever the clock did since the start)
         self.tokens = Tokens(clock if clock is not None else time.time)
@@ -173,10 +173,12 @@ class FleetStore:
                     if beat is not None and beat in fleet.robots:
                         self.heartbeats.write(conn, {beat: self.heartbeats.of(
                             fleet.robots[beat])})
-                if new:  # committed: its followers look at once (one whose loop has
-                    for tell in list(self._on_commit.values()):  # ended is not told)
+                if new and self._on_commit:  # committed: its followers have it at once
+                    first = fleet.seq - len(new) + 1  # (one whose loop ended is not told)
+                    told = [event_out(replace(e, seq=first + i)) for i, e in enumerate(new)]
+                    for tell in list(self._on_commit.values()):
                         with contextlib.suppress(RuntimeError):
-                            tell()
+                            tell(told)
                 return result
             except BaseException:
                 if fleet.applied != applied:  # changed in memory, not committed
@@ -208,9 +210,10 @@ class FleetStore:
 
             return self.write(command, beat=name)
 
-    def on_commit(self, tell: Callable[[], None]) -> Callable[[], None]:
-        """Call ``tell()`` after each commit of this process that has events (in the
-        committing thread); returns what stops it."""
+    def on_commit(self, tell: Callable[[list[dict]], None]) -> Callable[[], None]:
+        """Call ``tell(events)`` after each commit of this process that has events (in
+        the committing thread), with those events as :meth:`events_after` would read
+        them (to be read, not changed); returns what stops it."""
         key = id(tell)
         self._on_commit[key] = tell
 
@@ -289,7 +292,7 @@ class FleetStore:
         with self._exclusive:
             data = take(self.fleet)
             data["model_id"] = self.model_id
-        text = json.dumps(data, separators=(",", ":"))
+        text = self.snapshots.encode(data)
         with self._exclusive, self._lock.transaction() as conn:
             self.snapshots.insert(conn, data["seq"], self.clock(), text)
         return int(data["seq"])

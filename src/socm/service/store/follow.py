@@ -3,10 +3,11 @@ VDA 5050 transport both read.
 
 One :class:`Hub` per process (and event loop) reads each new stretch of the log
 once and hands it to every follower in memory: a commit costs one read however
-many follow. It reads when this process commits (the store tells it at once:
-:meth:`FleetStore.on_commit`) and every :data:`POLL` seconds for other
-processes' events. A follower that resumes from an older ``seq`` reads that
-history from the log itself, then joins. Each follower's backlog is bounded
+many follow, and this process's own commits none (the store hands them over as
+it commits: :meth:`FleetStore.on_commit`). It reads every :data:`POLL` seconds
+for other processes' events, and whenever they came between this process's. A
+follower that resumes from an older ``seq`` reads that history from the log
+itself, then joins. Each follower's backlog is bounded
 (:data:`BUFFER` events): one that falls further behind (a client that does not
 read) is dropped with ``too_slow``, naming the ``seq`` to resume after, and holds
 nothing more.
@@ -155,6 +156,7 @@ class Hub:
         self._followers: set[_Follower] = set()
         self._wake = _Signal()
         self._reader: asyncio.Task[None] | None = None
+        self._mine: list[dict[str, Any]] = []  # this process's commits, not yet handed out
 
     @property
     def followers(self) -> int:
@@ -224,6 +226,23 @@ class Hub:
         self._followers.add(me)
         self._keep_reading(stopping)
 
+    def _poker(self) -> Callable[[list[dict[str, Any]]], None]:
+        """What hands this process's commits to the reader, from whichever thread
+        commits (on the loop's own thread without a wake-up of its selector)."""
+        loop, home = asyncio.get_running_loop(), threading.get_ident()
+
+        def committed(events: list[dict[str, Any]]) -> None:
+            last = self._mine[-1]["seq"] if self._mine else self.seq
+            self._mine.extend(e for e in events if e["seq"] > last)
+            self._wake.set()
+
+        def poke(events: list[dict[str, Any]]) -> None:
+            if threading.get_ident() == home:
+                loop.call_soon(committed, events)
+            else:
+                loop.call_soon_threadsafe(committed, events)
+        return poke
+
     def _keep_reading(self, stopping: asyncio.Event) -> None:
         if (self._reader is None or self._reader.done()) and not stopping.is_set():
             self._reader = asyncio.create_task(self._read(stopping))
@@ -231,15 +250,19 @@ class Hub:
     async def _read(self, stopping: asyncio.Event) -> None:
         """Read what is new while anyone follows; hand it to each."""
         store, wake = self.store, self._wake
-        stop = store.on_commit(_poker(wake))
+        stop = store.on_commit(self._poker())
         try:
             while self._followers and not stopping.is_set():
                 wake.clear()  # (before the read: a commit after it wakes the wait below)
-                try:
-                    batch = Batch(await store.run(store.events_after, self.seq, READ))
-                except Exception as exc:  # (the database away: the followers wait)
-                    log.warning("reading the event log: %s", exc)
-                    batch = Batch()
+                mine, self._mine = self._mine, []
+                if mine and mine[0]["seq"] == self.seq + 1:  # this process's: no read
+                    batch = Batch(mine)
+                else:  # (others' commits came between, or none of ours: the log says)
+                    try:
+                        batch = Batch(await store.run(store.events_after, self.seq, READ))
+                    except Exception as exc:  # (the database away: the followers wait)
+                        log.warning("reading the event log: %s", exc)
+                        batch = Batch()
                 if batch:
                     self.seq = batch[-1]["seq"]
                     for i, follower in enumerate(list(self._followers), 1):
@@ -291,14 +314,3 @@ async def follow(store: FleetStore, after: int, stopping: asyncio.Event, *,
         yield batch
 
 
-def _poker(wake: _Signal) -> Callable[[], None]:
-    """What sets ``wake`` when this process commits, from whichever thread commits (on
-    the loop's own thread without a wake-up of its selector)."""
-    loop, home = asyncio.get_running_loop(), threading.get_ident()
-
-    def poke() -> None:
-        if threading.get_ident() == home:
-            loop.call_soon(wake.set)
-        else:
-            loop.call_soon_threadsafe(wake.set)
-    return poke

@@ -21,8 +21,10 @@ from .. import db
 
 __all__ = ["SNAPSHOT_EVENTS", "SNAPSHOT_SECONDS", "Snapshots"]
 
-#: A snapshot every this many events, or this many seconds when any event came.
-SNAPSHOT_EVENTS, SNAPSHOT_SECONDS = 10_000, 300.0
+#: A snapshot every this many events, or this many seconds when any event came: a
+#: start-up replays at most about that many (1.5 s), and a busy fleet (600 events a
+#: second) takes one every few minutes.
+SNAPSHOT_EVENTS, SNAPSHOT_SECONDS = 100_000, 600.0
 
 
 class Snapshots:
@@ -44,6 +46,17 @@ class Snapshots:
         except ValueError:
             return None
         return data if isinstance(data, dict) else None
+
+    @staticmethod
+    def encode(data: dict[str, Any]) -> str:
+        """``data`` (a snapshot) as JSON, a robot or task at a time: each call of the
+        encoder is short, so the thread that encodes lets the others run between (one
+        call for thousands of tasks would hold the interpreter for tens of ms)."""
+        def part(key: str, value: Any) -> str:
+            if key in ("robots", "tasks"):
+                return "[" + ",".join(json.dumps(v, separators=(",", ":")) for v in value) + "]"
+            return json.dumps(value, separators=(",", ":"))
+        return "{" + ",".join(f"{json.dumps(k)}:{part(k, v)}" for k, v in data.items()) + "}"
 
     def insert(self, conn: sa.Connection, seq: int, now: float, text: str) -> None:
         """Keep ``text`` (a snapshot's JSON) as the snapshot of ``seq``; one of that seq
