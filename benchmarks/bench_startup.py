@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -118,6 +119,13 @@ def main() -> None:
     model_file = root / "model.npz"
     SOCM(random_state=0).fit(scn).save(model_file)
     url = f"sqlite:///{root / 'fleet.db'}"
+    try:
+        measure(url, model_file, root, scn, args)
+    finally:
+        shutil.rmtree(root, ignore_errors=True)
+
+
+def measure(url: str, model_file: Path, root: Path, scn, args) -> None:
     t = time.perf_counter()
     events = build(url, model_file, [r.name for r in scn.robots], args.tasks, args.filler)
     size = (root / "fleet.db").stat().st_size / 2**20

@@ -53,6 +53,7 @@ import multiprocessing
 import os
 import platform
 import random
+import shutil
 import sys
 import tempfile
 import time
@@ -507,6 +508,7 @@ def main() -> None:
         if server is not None:
             server.kill()
         broker.stop()
+        shutil.rmtree(root, ignore_errors=True)
 
 
 if __name__ == "__main__":
