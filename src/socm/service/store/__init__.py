@@ -146,6 +146,7 @@ class FleetStore:
             self.flush_token_uses()
         except InputError as exc:  # the database gone: what was pending cannot be kept
             logging.getLogger("socm.service").warning("closing: %s", exc)
+        self.dialect.close()
         self.write_engine.dispose()
         self.read_engine.dispose()
 
@@ -153,8 +154,7 @@ class FleetStore:
     def read(self, view: Callable[[Fleet, float], T]) -> T:
         """``view(fleet, now)`` on the fleet as the database has it now."""
         with self._exclusive:
-            with self.read_engine.connect() as conn:
-                self._catch_up(conn)
+            self._refresh()
             return view(self.fleet, self.clock())
 
     def write(self, command: Callable[[Fleet, float], tuple[T, list[Event]]],
@@ -193,8 +193,7 @@ class FleetStore:
         once-a-second reports do not each take the database's write lock. One that
         changes more is committed, events and heartbeat, before the answer."""
         with self._exclusive:
-            with self.read_engine.connect() as conn:
-                self._catch_up(conn)
+            self._refresh()
             fleet = self.fleet
             if not fleet.report_changes(name, **state):
                 now = self.clock()
@@ -434,6 +433,13 @@ class FleetStore:
         """A read connection, beside the fleet's operations."""
         with self._concurrent, self.read_engine.connect() as conn:
             yield conn
+
+    def _refresh(self) -> None:
+        """Apply what other processes committed, asking the database only when it may
+        hold some (on PostgreSQL, when a commit was notified)."""
+        if self.dialect.notified_newer(self.fleet.seq):
+            with self.read_engine.connect() as conn:
+                self._catch_up(conn)
 
     def _catch_up(self, conn: sa.Connection) -> None:
         """Apply the events other processes committed since this one last looked."""

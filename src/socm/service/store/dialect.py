@@ -19,6 +19,7 @@ import fcntl
 import functools
 import json
 import os
+import threading
 import zlib
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -137,7 +138,16 @@ class Dialect(abc.ABC):
 
     @abc.abstractmethod
     def newer_than(self, conn: sa.Connection, seq: int) -> bool:
-        """May the event log hold events after ``seq``? Asked before every request."""
+        """May the event log hold events after ``seq``? Asked under the write lock, where
+        the answer must be exact."""
+
+    def notified_newer(self, seq: int) -> bool:
+        """May the log hold events after ``seq``, as far as this process has been told
+        without asking (``True``: ask, with :meth:`newer_than`)? Asked before every read."""
+        return True
+
+    def close(self) -> None:  # noqa: B027 (most dialects hold nothing more)
+        """Let go of what the dialect holds beside the engines."""
 
     def events(self, conn: sa.Connection, after: int, task: str | None,
                limit: int | None) -> list[Any]:
@@ -293,6 +303,7 @@ class PostgreSQL(Dialect):
         if url.get_driver_name() not in ("psycopg", "psycopg2"):
             url = url.set(drivername="postgresql+psycopg")
         super().__init__(url)
+        self._listener: _Listener | None = None
 
     def engines(self) -> tuple[sa.Engine, sa.Engine]:
         write = sa.create_engine(self.url, pool_pre_ping=True, pool_size=4, max_overflow=4)
@@ -312,6 +323,18 @@ class PostgreSQL(Dialect):
 
     def newer_than(self, conn: sa.Connection, seq: int) -> bool:
         return True  # asking would be a round trip: the catch-up query itself asks
+
+    def notified_newer(self, seq: int) -> bool:
+        # every commit of every process notifies (the trigger of migration 0005): a read
+        # asks the log only when one came, or while the listener is not listening
+        if self._listener is None:
+            self._listener = _Listener(self.url)
+        return self._listener.newer_than(seq)
+
+    def close(self) -> None:
+        if self._listener is not None:
+            self._listener.stop()
+            self._listener = None
 
     def request_task(self, conn: sa.Connection, key: str) -> str | None:
         return conn.execute(sa.select(db.requests.c.task)
@@ -386,6 +409,50 @@ class _AdvisoryLeadership(Leadership):
             with contextlib.suppress(Exception):
                 self._conn.close()
         self._conn = None
+
+
+class _Listener:
+    """``LISTEN socm_events`` on a connection of its own, in a thread: the highest seq
+    any process has notified since it listened. Until it listens (and whenever its
+    connection is lost, until it listens again) it knows nothing, and every question is
+    answered "ask"."""
+
+    CHANNEL = "socm_events"
+
+    def __init__(self, url: sa.URL):
+        self.conninfo = url.set(drivername="postgresql").render_as_string(hide_password=False)
+        self.seq = 0
+        self.live = False
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True, name="socm-listen")
+        self._thread.start()
+
+    def newer_than(self, seq: int) -> bool:
+        return not self.live or self.seq > seq
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=2)
+
+    def _run(self) -> None:
+        import psycopg
+
+        while not self._stop.is_set():
+            try:
+                with psycopg.connect(self.conninfo, autocommit=True) as conn:
+                    conn.execute(f"LISTEN {self.CHANNEL}")
+                    # (what was committed before it listened: the log's end, now)
+                    last = conn.execute("SELECT max(seq) FROM events").fetchone()
+                    self.seq = max(self.seq, int(last[0] or 0) if last else 0)
+                    self.live = True
+                    while not self._stop.is_set():
+                        for note in conn.notifies(timeout=0.5):
+                            if note.payload.isdigit():
+                                self.seq = max(self.seq, int(note.payload))
+            except psycopg.Error:
+                pass
+            self.live = False
+            self._stop.wait(1.0)
 
 
 class _Row(NamedTuple):
