@@ -336,11 +336,14 @@ class VdaTransport:
             vehicle.connection = "ONLINE"  # (a state is the vehicle being there)
         binding = vehicle.binding
 
-        def robot_and_task(fleet: Fleet, now: float) -> tuple[str | None, str | None]:
+        def robot_and_task(fleet: Fleet, now: float
+                           ) -> tuple[str | None, str | None, str | None]:
             name = fleet.by_vda(binding)  # (looked up again: an admin may bind it)
-            return name, None if name is None else fleet.robots[name].task
+            task_id = None if name is None else fleet.robots[name].task
+            task = None if task_id is None else fleet.tasks.get(task_id)
+            return name, task_id, None if task is None else task.status
 
-        robot, task_id = await self.store.run(self.store.read, robot_and_task)
+        robot, task_id, task_status = await self.store.run(self.store.read, robot_and_task)
         vehicle.robot = robot
         wanted = self._wanted(vehicle) and vehicle.factsheet is None
         if wanted and self.clock() - vehicle.asked_factsheet > RESEND:
@@ -359,12 +362,20 @@ class VdaTransport:
                 status = "working"  # until the vehicle says its canceled order stopped
         await self._report(robot, status=status, battery=battery, location=location)
         if task_id is not None:
-            await self._progress(vehicle, robot, task_id, data)
+            await self._progress(vehicle, robot, task_id, data, task_status)
 
     async def _progress(self, vehicle: _Vehicle, robot: str, task_id: str,
-                        state: dict[str, Any]) -> None:
+                        state: dict[str, Any], status: str | None = None) -> None:
+        """What the vehicle's ``state`` says of its task ``task_id`` (whose ``status``, as
+        last read, spares a write when the state changes nothing: a vehicle repeats
+        RUNNING at every state while it works)."""
         step = mapping.progress(state, task_id, vehicle.sent_as.get(task_id))
         name = f"vehicle {vehicle.key}"
+        if step.kind == "canceled" or (
+                step.kind == "running" and status not in (None, "dispatched")) or (
+                step.kind in ("finished", "failed", "rejected")
+                and status not in (None, "dispatched", "underway")):
+            return  # (already so, or nothing to do: the command below would do nothing)
 
         def command(fleet: Fleet, now: float) -> tuple[None, list[Any]]:
             task = fleet.tasks.get(task_id)
