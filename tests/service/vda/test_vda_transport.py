@@ -129,6 +129,26 @@ def test_a_vehicle_does_a_task_end_to_end_in_messages(vda):
     assert task.status == "completed" and task.reason == "completed by vehicle acme/agv2"
 
 
+def test_a_vehicle_repeating_running_takes_no_write(vda, monkeypatch):
+    """Each of a working vehicle's states says RUNNING again: only the first changes the
+    task (underway), and the others take no write transaction."""
+    version, store, broker = vda.config.version, vda.store, vda._client
+    run(vda.handle(topic("agv2", "state"), state("agv2", 0, version)))
+    door = submit(store, "Door")
+    for event in store.events_after(0):
+        run(vda.on_event(event))
+    action = broker.of("order")[-1]["nodes"][-1]["actions"][0]
+    running = {"actionId": action["actionId"], "actionType": "noop", "actionStatus": "RUNNING"}
+    writes = []
+    real = store.write
+    monkeypatch.setattr(store, "write", lambda *a, **k: writes.append(1) or real(*a, **k))
+    for header in range(1, 11):
+        run(vda.handle(topic("agv2", "state"), state("agv2", header, version,
+                                                     orderId=door.id,
+                                                     actionStates=[running])))
+    assert store.fleet.tasks[door.id].status == "underway" and len(writes) == 1
+
+
 def test_a_team_gets_one_order_per_member_and_is_done_when_all_finished(vda):
     version, store, broker = vda.config.version, vda.store, vda._client
     for i, serial in enumerate(("agv1", "agv2", "agv3")):
