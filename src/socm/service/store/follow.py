@@ -233,12 +233,20 @@ class Hub:
 
         def committed(events: list[dict[str, Any]]) -> None:
             last = self._mine[-1]["seq"] if self._mine else self.seq
-            self._mine.extend(e for e in events if e["seq"] > last)
+            fresh = [e for e in events if e["seq"] > last]
+            if fresh and not self._mine and fresh[0]["seq"] == self.seq + 1 \
+                    and len(self._followers) <= SLICE:  # (few: handed over at once)
+                batch = Batch(fresh)
+                self.seq = fresh[-1]["seq"]
+                for follower in list(self._followers):
+                    follower.take(batch, self.buffer)
+                return
+            self._mine.extend(fresh)  # (the reader hands them over, a slice at a time)
             self._wake.set()
 
         def poke(events: list[dict[str, Any]]) -> None:
             if threading.get_ident() == home:
-                loop.call_soon(committed, events)
+                committed(events)  # (in the commit: a follower waits no loop turn for it)
             else:
                 loop.call_soon_threadsafe(committed, events)
         return poke
@@ -264,7 +272,7 @@ class Hub:
                         log.warning("reading the event log: %s", exc)
                         batch = Batch()
                 if batch:
-                    self.seq = batch[-1]["seq"]
+                    self.seq = max(self.seq, batch[-1]["seq"])
                     for i, follower in enumerate(list(self._followers), 1):
                         follower.take(batch, self.buffer)
                         if i % SLICE == 0:  # (requests are answered between slices)
