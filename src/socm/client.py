@@ -42,6 +42,9 @@ __all__ = ["FleetClient", "ServiceError", "new_request_id"]
 
 #: Seconds before the first retry of a submission; each next waits twice as long.
 RETRY_DELAY = 0.5
+#: Seconds of silence after which a followed event stream is taken for gone (the
+#: service sends a keep-alive every 15 s): a host that died without a word.
+FOLLOW_SILENCE = 45.0
 # no answer, or none whole: the request may or may not have been acted on
 _RETRIED = (httpx.TimeoutException, httpx.NetworkError, httpx.RemoteProtocolError)
 
@@ -180,7 +183,9 @@ class FleetClient:
                 for event in self._events(after, follow):
                     after, moved = event["seq"], 0
                     yield event
-                return
+                if not follow or len(self.urls) == 1:
+                    return
+                raise _unreachable(self.url, EOFError("the stream ended"))  # (stopping)
             except ServiceError as exc:
                 if exc.code == "unreachable" and moved + 1 < len(self.urls):
                     moved += 1  # the next service, from the last event seen
@@ -191,8 +196,9 @@ class FleetClient:
     def _events(self, after: int, follow: bool) -> Iterator[dict]:
         params = {"after": after, "follow": "true" if follow else "false"}
         try:
-            with self._http.stream("GET", "/events", params=params,
-                                   timeout=None if follow else self._http.timeout) as resp:
+            timeout = httpx.Timeout(self._http.timeout.connect, read=FOLLOW_SILENCE) \
+                if follow else self._http.timeout
+            with self._http.stream("GET", "/events", params=params, timeout=timeout) as resp:
                 if not resp.headers.get("content-type", "").startswith("text/event-stream"):
                     resp.read()
                     _answered(resp)

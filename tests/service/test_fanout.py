@@ -193,3 +193,78 @@ def test_a_client_of_several_urls_moves_on_when_one_cannot_be_reached():
     with pytest.raises(ServiceError) as info:
         client.list_robots()
     assert "http://a nor http://b" in str(info.value)
+
+
+class LogOnly:
+    """A store as the hub sees one: a log, commits told to it (``mine``) or not (another
+    process's), and reads that may take a turn of the loop (PostgreSQL's thread)."""
+
+    def __init__(self) -> None:
+        self.log: list[dict] = []
+        self.tells: dict[int, object] = {}
+        self.before_read = None  # called as a read starts (a commit meanwhile)
+
+    def committed_seq(self) -> int:
+        return len(self.log)
+
+    def on_commit(self, tell):
+        self.tells[id(tell)] = tell
+        return lambda: self.tells.pop(id(tell), None)
+
+    async def run(self, method, *args, **kwargs):
+        if method == self.events_after and self.before_read is not None:
+            then, self.before_read = self.before_read, None
+            then()
+        out = method(*args, **kwargs)
+        await asyncio.sleep(0)
+        return out
+
+    def events_after(self, seq, limit=500, task=None):
+        return [e for e in self.log if e["seq"] > seq][:limit]
+
+    def commit(self, mine: bool = True, later=None) -> None:
+        event = {"seq": len(self.log) + 1, "type": "task_canceled", "task": None}
+        self.log.append(event)
+        for tell in list(self.tells.values()) if mine else ():
+            (later or (lambda f, e: f(e)))(tell, [event])
+
+
+@pytest.mark.parametrize("followers", [1, 40])
+def test_another_process_s_commit_between_two_of_ours_reaches_every_follower(followers):
+    async def run() -> list[list[int]]:
+        store, stopping = LogOnly(), asyncio.Event()
+        hub = Hub(store)
+        got: list[list[int]] = [[] for _ in range(followers)]
+        jobs = [asyncio.create_task(collect(hub.follow(0, stopping), seqs, 3))
+                for seqs in got]
+        await asyncio.sleep(0.05)
+        store.commit()  # ours, another process's, ours: before the hub's next turn
+        store.commit(mine=False)
+        store.commit()
+        await asyncio.wait_for(asyncio.gather(*jobs), 5)
+        stopping.set()
+        return got
+
+    assert all(seqs == [1, 2, 3] for seqs in asyncio.run(run()))
+
+
+def test_a_commit_handed_over_during_a_read_is_not_handed_twice():
+    async def run() -> list[int]:
+        loop = asyncio.get_running_loop()
+        store, stopping = LogOnly(), asyncio.Event()
+        hub, got = Hub(store), []
+
+        async def busy() -> None:  # a follower slow with what it gets (VDA on_event)
+            async for batch in hub.follow(0, stopping):
+                got.extend(e["seq"] for e in batch)
+                await asyncio.sleep(0.01)
+        job = asyncio.create_task(busy())
+        await asyncio.sleep(0.05)
+        # a write commits while the hub's poll is reading the log
+        store.before_read = lambda: store.commit(later=loop.call_soon)
+        await asyncio.sleep(0.3)
+        stopping.set()
+        await job
+        return got
+
+    assert asyncio.run(run()) == [1]

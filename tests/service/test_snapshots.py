@@ -10,6 +10,7 @@ import pytest
 import sqlalchemy as sa
 from cli_helpers import error_line, run
 
+from socm import InputError
 from socm.fleet import FleetError
 from socm.fleet.snapshot import take
 from socm.service import FleetStore, db
@@ -126,3 +127,18 @@ def test_socm_db_snapshot_and_compact_from_the_command_line(url, capsys):
     code, out, err = run(capsys, "db", "compact", "--db", url, "--keep", "soon")
     assert (code, out) == (2, "")
     assert error_line(err).startswith("socm: error: --keep: 'soon' is not a duration")
+
+
+def test_a_compacted_log_whose_snapshot_cannot_be_read_is_one_error(url):
+    store = FleetStore(url)
+    store.open()
+    work(store, 5)
+    store.compact(0.0)
+    store.close()
+    with sa.create_engine(url).begin() as conn:
+        conn.execute(db.snapshots.update().values(data='{"version": 999}'))
+    again = FleetStore(url)
+    with pytest.raises(InputError) as info:
+        again.open()
+    assert info.value.loc == ("db",) and "compacted" in str(info.value)
+    again.close()

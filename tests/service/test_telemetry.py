@@ -60,3 +60,17 @@ def test_a_report_that_is_an_event_carries_the_battery_and_location_then(url):
     assert event["data"] == {"status": "charging", "battery": 0.52,
                              "location": {"x": 3.0, "y": 4.0}}
     store.close()
+
+
+def test_a_heartbeat_kept_back_does_not_overwrite_a_newer_one_written(url):
+    store = FleetStore(url)
+    store.open()
+    store.report("Robot #3", status="idle", battery=0.95)
+    store.report("Robot #3", battery=0.94)  # a heartbeat, kept back to be written
+    store.report("Robot #3", status="charging", battery=0.5)  # an event: written now
+    store.flush_heartbeats()  # (the one kept back is older: not written over it)
+    other = FleetStore(url)
+    other.open()
+    assert other.fleet.robots["Robot #3"].battery == 0.5
+    other.close()
+    store.close()

@@ -106,7 +106,11 @@ class RankedPlanner:
     def _forget(self, task_id: str) -> None:
         key = self._kind_of.pop(task_id, None)
         if key is not None:
-            self._kinds[key].live -= 1
+            kind = self._kinds[key]
+            kind.live -= 1
+            if len(kind.heap) > 2 * kind.live + 64:  # mostly tasks gone: let them go
+                kind.heap = list({e for e in kind.heap if self._kind_of.get(e[2]) == key})
+                heapq.heapify(kind.heap)
 
     def _head(self, view: FleetView, key: _Key) -> tuple[int, int, str] | None:
         """The kind's first task still waiting (those gone are let go); ``None``, and the

@@ -209,6 +209,12 @@ class FleetStore:
 
             return self.write(command, beat=name)
 
+    def committed_seq(self) -> int:
+        """The last ``seq`` this process knows to be committed (taken under the fleet's
+        lock: no write of this process is between its insert and its commit)."""
+        with self._exclusive:
+            return self.fleet.seq
+
     def on_commit(self, tell: Callable[[list[dict]], None]) -> Callable[[], None]:
         """Call ``tell(events)`` after each commit of this process that has events (in
         the committing thread), with those events as :meth:`events_after` would read
@@ -314,7 +320,10 @@ class FleetStore:
         """Stored events with ``seq`` above ``seq`` (of one ``task``), oldest first (no
         lock: commits are serial, so a later read never finds an earlier ``seq``)."""
         with self._reading() as conn:
-            return [event_out(e) for e in self.log.read(conn, seq, task, limit)]
+            events = [event_out(e) for e in self.log.read(conn, seq, task, limit)]
+        if events:  # (committed: a read of this process must see them too)
+            self.dialect.saw(events[-1]["seq"])
+        return events
 
     # -- models and tokens -----------------------------------------------------------------
     def switch_model(self, data: bytes, label: str, model: Allocator | None = None,
@@ -483,7 +492,15 @@ class FleetStore:
                         "snapshot at seq %s not read (%s): replaying the log",
                         snapshot.get("seq"), exc)
                     fleet = new()
+            if after == 0:  # (the whole log: it must begin at the beginning)
+                first = conn.execute(sa.select(sa.func.min(db.events.c.seq))).scalar()
+                if first is not None and first > 1:
+                    raise InputError(f"the event log was compacted (it begins at event "
+                                     f"{first}) and no snapshot of it can be read: restore "
+                                     "the database from a backup", ("db",),
+                                     code="invalid_input")
             self.log.replay(conn, fleet, after)
+            self.heartbeats.forget_rows()
             self.heartbeats.refresh(conn, fleet.robots)
         self._fleet = fleet
         if grace:  # (from now on this clock: a stamp of another clock may be ahead)

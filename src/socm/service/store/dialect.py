@@ -149,6 +149,10 @@ class Dialect(abc.ABC):
     def close(self) -> None:  # noqa: B027 (most dialects hold nothing more)
         """Let go of what the dialect holds beside the engines."""
 
+    def saw(self, seq: int) -> None:  # noqa: B027 (asked exactly: nothing to note)
+        """The log was read up to ``seq``, committed: :meth:`notified_newer` says so
+        from now on (a notification may come later than a read of the same commit)."""
+
     def events(self, conn: sa.Connection, after: int, task: str | None,
                limit: int | None) -> list[Any]:
         """Rows of the event log with ``seq`` above ``after`` (of one ``task``), oldest
@@ -336,6 +340,10 @@ class PostgreSQL(Dialect):
             self._listener.stop()
             self._listener = None
 
+    def saw(self, seq: int) -> None:
+        if self._listener is not None:
+            self._listener.seq = max(self._listener.seq, seq)
+
     def request_task(self, conn: sa.Connection, key: str) -> str | None:
         return conn.execute(sa.select(db.requests.c.task)
                             .where(db.requests.c.key == key)).scalar()
@@ -439,7 +447,10 @@ class _Listener:
 
         while not self._stop.is_set():
             try:
-                with psycopg.connect(self.conninfo, autocommit=True) as conn:
+                # (a peer gone without a word: the ping below fails within seconds)
+                with psycopg.connect(self.conninfo, autocommit=True, keepalives=1,
+                                     keepalives_idle=5, keepalives_interval=2,
+                                     keepalives_count=2, tcp_user_timeout=5000) as conn:
                     conn.execute(f"LISTEN {self.CHANNEL}")
                     # (what was committed before it listened: the log's end, now)
                     last = conn.execute("SELECT max(seq) FROM events").fetchone()
@@ -449,6 +460,9 @@ class _Listener:
                         for note in conn.notifies(timeout=0.5):
                             if note.payload.isdigit():
                                 self.seq = max(self.seq, int(note.payload))
+                        # (a connection gone half-open notifies nothing: a ping every
+                        # half second, unanswered, fails it by tcp_user_timeout)
+                        conn.execute("SELECT 1")
             except psycopg.Error:
                 pass
             self.live = False

@@ -11,6 +11,7 @@ from typing import Any
 
 import sqlalchemy as sa
 
+from ...core.errors import InputError
 from ...fleet import Event, EventType, Fleet
 from .. import db
 from .dialect import Dialect
@@ -67,8 +68,10 @@ class EventLog:
             db.events.c.type == "model_changed").order_by(db.events.c.seq.desc())
             .limit(1)).scalar()
         if data is None:
-            if otherwise is None:
-                raise RuntimeError("the log names no model, and no snapshot does")
+            if otherwise is None:  # (compacted away, and the snapshot unreadable)
+                raise InputError("the event log was compacted and no snapshot of it can "
+                                 "be read: restore the database from a backup", ("db",),
+                                 code="invalid_input")
             return otherwise
         return int(data["model_id"])
 

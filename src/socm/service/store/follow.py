@@ -138,7 +138,8 @@ class _Follower:
             if not batch:
                 return
         self.backlog += len(batch)
-        if self.backlog > bound:  # dropped: what it holds is let go
+        if self.backlog > bound and self.backlog > len(batch):  # dropped: let go of all
+            # (one batch alone is taken, however large: only a backlog is too slow)
             self.behind, self.backlog = True, 0
             self.waiting.clear()
         else:
@@ -202,8 +203,8 @@ class Hub:
                         Batch.joined(me.waiting)
                     me.waiting.clear()
                     me.backlog = 0
-                    if batch[0]["seq"] <= me.after:  # (read already, with the history)
-                        batch = Batch(e for e in batch if e["seq"] > me.after)
+                    if not _after(batch, me.after):  # (read already, with the history)
+                        batch = _rising(batch, me.after)
                     if batch:
                         me.after = batch[-1]["seq"]
                         spoke = sent = time.monotonic()
@@ -220,9 +221,9 @@ class Hub:
 
     def _join(self, me: _Follower, stopping: asyncio.Event) -> None:
         if self._reader is None:
-            self.seq = self.store.fleet.seq  # (committed: the log holds it)
+            self.seq = self.store.committed_seq()
         elif self._reader.done() and not self._followers:  # (nobody followed meanwhile)
-            self.seq = max(self.seq, self.store.fleet.seq)
+            self.seq = max(self.seq, self.store.committed_seq())
         self._followers.add(me)
         self._keep_reading(stopping)
 
@@ -234,8 +235,13 @@ class Hub:
         def committed(events: list[dict[str, Any]]) -> None:
             last = self._mine[-1]["seq"] if self._mine else self.seq
             fresh = [e for e in events if e["seq"] > last]
-            if fresh and not self._mine and fresh[0]["seq"] == self.seq + 1 \
-                    and len(self._followers) <= SLICE:  # (few: handed over at once)
+            if not fresh:
+                return
+            if fresh[0]["seq"] != last + 1:  # another process's commits came between
+                self._mine = []  # (the reader reads them all from the log)
+                self._wake.set()
+                return
+            if not self._mine and len(self._followers) <= SLICE:  # (few: at once)
                 batch = Batch(fresh)
                 self.seq = fresh[-1]["seq"]
                 for follower in list(self._followers):
@@ -264,13 +270,15 @@ class Hub:
                 wake.clear()  # (before the read: a commit after it wakes the wait below)
                 mine, self._mine = self._mine, []
                 if mine and mine[0]["seq"] == self.seq + 1:  # this process's: no read
-                    batch = Batch(mine)
+                    batch = Batch(mine)  # (contiguous: committed() keeps it so)
                 else:  # (others' commits came between, or none of ours: the log says)
                     try:
-                        batch = Batch(await store.run(store.events_after, self.seq, READ))
+                        read = await store.run(store.events_after, self.seq, READ)
                     except Exception as exc:  # (the database away: the followers wait)
                         log.warning("reading the event log: %s", exc)
-                        batch = Batch()
+                        read = []
+                    # (what committed() handed over during the read is not handed twice)
+                    batch = Batch(e for e in read if e["seq"] > self.seq)
                 if batch:
                     self.seq = max(self.seq, batch[-1]["seq"])
                     for i, follower in enumerate(list(self._followers), 1):
@@ -282,6 +290,26 @@ class Hub:
         finally:
             stop()
             _wake_all(self._followers)
+
+
+def _after(batch: Batch, seq: int) -> bool:
+    """Is every event of ``batch`` after ``seq``, each after the one before?"""
+    last = seq
+    for event in batch:
+        if event["seq"] <= last:
+            return False
+        last = event["seq"]
+    return True
+
+
+def _rising(batch: Batch, seq: int) -> Batch:
+    """The events of ``batch`` after ``seq``, each after the one kept before it."""
+    out, last = Batch(), seq
+    for event in batch:
+        if event["seq"] > last:
+            out.append(event)
+            last = event["seq"]
+    return out
 
 
 def _wake_all(followers: Iterable[_Follower]) -> None:

@@ -53,10 +53,20 @@ class Heartbeats:
         self.pending[name] = self.of(robot)
 
     def write(self, conn: sa.Connection, beats: dict[str, Beat]) -> None:
-        """Write ``beats`` (robot -> heartbeat), a row per robot, in one statement."""
+        """Write ``beats`` (robot -> heartbeat), a row per robot, in one statement; a
+        pending heartbeat no newer than one written is written no more (it would put
+        back an older battery and location)."""
         conn.execute(self._upsert, [{"robot": r, "last_report": t, "battery": b,
                                      "location": at} for r, (t, b, at) in beats.items()])
         self._stored.update(beats)
+        for robot, beat in beats.items():
+            if robot in self.pending and self.pending[robot][0] <= beat[0]:
+                del self.pending[robot]
+
+    def forget_rows(self) -> None:
+        """Take every stored row as new at the next :meth:`refresh` (a fleet rebuilt from
+        the log has none of their batteries and locations)."""
+        self._stored.clear()
 
     def flush(self, transaction: Callable[[], AbstractContextManager[sa.Connection]]) -> None:
         """Write the pending heartbeats in a ``transaction``; if it fails, they stay

@@ -187,6 +187,10 @@ class VdaTransport:
                                 backoff)
                     await _wait(stopping, backoff)
                     backoff = min(MAX_BACKOFF, backoff * 2)
+                except InputError as exc:  # (the database away, ...: the session again)
+                    log.warning("VDA 5050: %s; the session again in %.1f s", exc, backoff)
+                    await _wait(stopping, backoff)
+                    backoff = min(MAX_BACKOFF, backoff * 2)
                 finally:
                     self._client = None
         finally:
@@ -197,7 +201,7 @@ class VdaTransport:
         prefix = f"{self.config.interface}/v2/+/+/"
         for topic in _INBOUND:
             await client.subscribe(prefix + topic, qos=1 if topic == "connection" else 0)
-        start = await self.store.run(lambda: self.store.fleet.seq)
+        start = await self.store.run(self.store.committed_seq)
         jobs = [asyncio.create_task(self._inbound(client)),
                 asyncio.create_task(self._outbound(start, stopping)),
                 asyncio.create_task(self._periodic(stopping)),
@@ -222,9 +226,16 @@ class VdaTransport:
                 log.warning("VDA 5050: %s", exc)
 
     async def _outbound(self, after: int, stopping: asyncio.Event) -> None:
-        async for batch in follow(self.store, after, stopping):
-            for event in batch:
-                await self.on_event(event)
+        while not stopping.is_set():
+            try:
+                async for batch in follow(self.store, after, stopping):
+                    for event in batch:
+                        await self.on_event(event)
+                        after = event["seq"]
+            except InputError as exc:  # fallen behind: on from the last event handled
+                if exc.code != "too_slow":
+                    raise
+                log.warning("VDA 5050: the event log ran ahead; resuming after %d", after)
 
     async def _periodic(self, stopping: asyncio.Event) -> None:
         """Once a second: what the leader sees, written down; and the factsheets asked
