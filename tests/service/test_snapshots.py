@@ -142,3 +142,19 @@ def test_a_compacted_log_whose_snapshot_cannot_be_read_is_one_error(url):
         again.open()
     assert info.value.loc == ("db",) and "compacted" in str(info.value)
     again.close()
+
+
+def test_a_process_left_behind_by_a_compaction_rebuilds_and_says_retry(url):
+    ahead, behind = FleetStore(url), FleetStore(url)
+    ahead.open()
+    behind.open()
+    work(ahead, 5)
+    ahead.compact(0.0)  # what the other process had not read yet is gone
+    work(ahead, 1)
+    with pytest.raises(InputError) as info:
+        behind.read(lambda fleet, now: None)
+    assert info.value.code == "unavailable" and "compaction" in str(info.value)
+    assert state(behind) == state(ahead)  # rebuilt from the snapshot and the tail
+    assert behind.read(lambda fleet, now: fleet.seq) == ahead.fleet.seq  # the retry
+    ahead.close()
+    behind.close()

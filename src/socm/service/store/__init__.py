@@ -455,7 +455,13 @@ class FleetStore:
         fleet = self.fleet
         if not self.log.newer_than(conn, fleet.seq):
             return
-        for event in self.log.read(conn, fleet.seq):
+        events = self.log.read(conn, fleet.seq)
+        if events and events[0].seq != fleet.seq + 1:  # (the log has no gaps of its own)
+            self._rebuild()  # compacted past what this process had read: from its snapshot
+            raise Unavailable(f"this process had fallen behind a compaction of the event "
+                              f"log (it had read up to {fleet.seq}, the log now begins at "
+                              f"{events[0].seq}); it has rebuilt its fleet: retry")
+        for event in events:
             model_id = event.data.get("model_id") if event.type == "model_changed" else None
             if model_id is not None and model_id != self.model_id:
                 fleet.use_model(models.load(conn, model_id))
