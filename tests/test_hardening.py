@@ -128,6 +128,9 @@ def _run_read_only(tmp_path: Path, args: list[str], writable_tmp: bool = True):
     frozen = [PACKAGE, home]
     if not writable_tmp:
         if os.geteuid() != 0:
+            if os.environ.get("CI") or os.environ.get("SOCM_CI"):
+                pytest.fail("making /tmp unwritable needs root (a mount namespace); CI "
+                            "runs as root")
             pytest.skip("making /tmp unwritable needs a mount namespace, so root (as in CI)")
         frozen += [tmp, tmp_path] + [Path(p) for p in ("/tmp", "/var/tmp") if Path(p).is_dir()]
     command = [sys.executable, "-m", "socm", *map(str, args)]

@@ -97,6 +97,12 @@ class LiveView:
         self.index = {n: i for i, n in enumerate(self.names)}
         self.generation = fleet.generation
         self.feature_names = fleet.feature_names
+        # places, numbered from 1 as first asked for (0: no position known), and the
+        # tasks' views, each made when a planner first asks
+        self._numbered: dict[tuple[float, float], int] = {}
+        self._positions: list[tuple[float, float]] = [(np.nan, np.nan)]
+        self._coords_array = np.array(self._positions, float)
+        self._views: dict[str, TaskView] = {}
 
     # -- robots -----------------------------------------------------------------------
     @cached_property
@@ -149,17 +155,8 @@ class LiveView:
         return [self.index[n] for n in self._fleet.freed_log if n in self.index]
 
     # -- places and times ---------------------------------------------------------------
-    # Places are the distinct positions, numbered from 1 as first asked for (0: no
-    # position known): a task's only when a planner asks, so a decision costs what it
+    # A task's place is numbered only when a planner asks, so a decision costs what it
     # reads, not the length of the queue.
-    @cached_property
-    def _numbered(self) -> dict[tuple[float, float], int]:
-        return {}
-
-    @cached_property
-    def _positions(self) -> list[tuple[float, float]]:
-        return [(np.nan, np.nan)]
-
     def _place(self, location: Location | None) -> int:
         if location is None:
             return 0
@@ -172,11 +169,9 @@ class LiveView:
 
     @property
     def _coords(self) -> np.ndarray:
-        if self.__dict__.get("_coords_of") != len(self._positions):
-            self.__dict__["_coords_array"] = np.array(self._positions, float)
-            self.__dict__["_coords_of"] = len(self._positions)
-        coords: np.ndarray = self.__dict__["_coords_array"]
-        return coords
+        if len(self._coords_array) != len(self._positions):  # (places added since)
+            self._coords_array = np.array(self._positions, float)
+        return self._coords_array
 
     @cached_property
     def place(self) -> np.ndarray:
@@ -231,10 +226,6 @@ class LiveView:
     # -- tasks ------------------------------------------------------------------------
     # Built per task as asked (a planner that reads only what entered the queue reads
     # no more), the whole queue only when asked for.
-    @cached_property
-    def _views(self) -> dict[str, TaskView]:
-        return {}
-
     def _view(self, t: TaskState) -> TaskView:
         view = self._views.get(t.id)
         if view is None:

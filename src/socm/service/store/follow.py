@@ -159,10 +159,6 @@ class Hub:
         self._reader: asyncio.Task[None] | None = None
         self._mine: list[dict[str, Any]] = []  # this process's commits, not yet handed out
 
-    @property
-    def followers(self) -> int:
-        return len(self._followers)
-
     async def follow(self, after: int, stopping: asyncio.Event, *, task: str | None = None,
                      token: str | None = None, gather: float = 0.0
                      ) -> AsyncIterator[Batch]:
