@@ -396,6 +396,11 @@ def test_a_vehicle_binding_is_kept_checked_and_held_by_one_robot(paper):
         assert caught.value.code == "invalid_input" and caught.value.loc == ("vda", where)
     assert replayed(paper, fleet_events(fleet, paper)).robots["AGV 7"].vda == \
         {"manufacturer": "KIT", "serialNumber": "0007"}
+    fleet.remove_robot("AGV 7", now=3.0)  # (the index of vehicles follows the robots)
+    assert fleet.by_vda({"manufacturer": "KIT", "serialNumber": "0007"}) is None
+    fleet.register_robot("AGV 8", ["Land"], now=4.0,
+                         vda={"manufacturer": "KIT", "serialNumber": "0007"})
+    assert fleet.by_vda({"manufacturer": "KIT", "serialNumber": "0007"}) == "AGV 8"
 
 
 def fleet_events(fleet, paper):

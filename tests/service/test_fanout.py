@@ -268,3 +268,22 @@ def test_a_commit_handed_over_during_a_read_is_not_handed_twice():
         return got
 
     assert asyncio.run(run()) == [1]
+
+
+def test_sqlite_s_change_counter_sees_another_process_s_commit(tmp_path, paper_file):
+    """A read asks the log's last seq on a connection kept open (no pooled checkout):
+    it must still see what another store (another process) committed since."""
+    url = f"sqlite:///{tmp_path / 'fleet.db'}"
+    one, two = FleetStore(url), FleetStore(url)
+    try:
+        one.open(paper_file.read_bytes())
+        two.open()
+        seq = one.fleet.seq
+        assert one.dialect.notified_newer(seq) is False
+        two.write(lambda fleet, now: (None, fleet.submit("Door", now)[1]))
+        assert one.dialect.notified_newer(seq) is True
+        assert one.read(lambda fleet, now: fleet.seq) == two.fleet.seq > seq
+        assert one.dialect.notified_newer(one.fleet.seq) is False
+    finally:
+        one.close()
+        two.close()

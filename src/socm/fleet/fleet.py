@@ -123,6 +123,7 @@ class Fleet:
         self._kinds: dict[tuple[tuple[tuple[str, float], ...], str, tuple[str, ...]],
                           int] = {}
         self.generation = 0  # robots, their capabilities or the model changed
+        self._vehicles: dict[tuple[str, str], str] | None = None  # by_vda's index
         # what the planner is told of since it last decided
         self._changed = False
         # (not kept while the planner is fresh: it is told of everything queued)
@@ -687,10 +688,10 @@ class Fleet:
 
     def by_vda(self, binding: Mapping[str, str]) -> str | None:
         """The robot that is the VDA 5050 vehicle ``binding``, if any."""
-        key = (binding["manufacturer"], binding["serialNumber"])
-        return next((r.name for r in self.robots.values()
-                     if r.vda is not None and (r.vda["manufacturer"],
-                                               r.vda["serialNumber"]) == key), None)
+        if self._vehicles is None:  # (every state message of a vehicle asks)
+            self._vehicles = {(r.vda["manufacturer"], r.vda["serialNumber"]): r.name
+                              for r in self.robots.values() if r.vda is not None}
+        return self._vehicles.get((binding["manufacturer"], binding["serialNumber"]))
 
     def _action(self, query: Query, action: Mapping[str, Any] | None
                 ) -> dict[str, Any] | None:
@@ -744,6 +745,7 @@ class Fleet:
 
     def _fleet_changed(self) -> None:
         self._live = None
+        self._vehicles = None
         self._allocations.clear()
         self._kinds.clear()
         self.generation += 1

@@ -376,3 +376,39 @@ def test_a_vehicle_s_moves_and_battery_are_current_state_and_a_tenth_of_charge_a
     run(vda.handle(topic("agv2", "state"), at(40, 1.6, True, 79.9)))  # below 80 %: one
     [event] = store.events_after(0)[before:]
     assert event["data"] == {"battery": 0.799, "location": {"x": 1.6, "y": 2.0}}
+
+
+def test_a_burst_of_queued_messages_lets_other_tasks_run_between_them(vda):
+    """Messages already queued come out of the client without a pause: the transport
+    yields after each, so an order waiting to go out (or a request) is not held
+    behind a whole burst of states."""
+    version = vda.config.version
+
+    class Message:
+        def __init__(self, header: int):
+            self.topic = topic("agv2", "state")
+            self.payload = state("agv2", header, version)
+
+    class Client:
+        def __init__(self, burst: int):
+            self.queue: asyncio.Queue = asyncio.Queue()
+            for header in range(burst):
+                self.queue.put_nowait(Message(header))
+
+        @property
+        async def messages(self):
+            while True:
+                yield await self.queue.get()
+
+    async def scenario() -> int:
+        client = Client(50)
+        inbound = asyncio.create_task(vda._inbound(client))
+        await asyncio.sleep(0)  # the transport takes the first message
+        handled = vda.received  # what it had handled when this task ran again
+        while not client.queue.empty():
+            await asyncio.sleep(0)
+        inbound.cancel()
+        return handled
+
+    handled = run(scenario())
+    assert 1 <= handled <= 2 and vda.received == 50

@@ -19,6 +19,7 @@ import fcntl
 import functools
 import json
 import os
+import sqlite3
 import threading
 import zlib
 from collections.abc import Callable, Sequence
@@ -191,6 +192,10 @@ class SQLite(Dialect):
     def __init__(self, url: sa.URL):
         super().__init__(url)
         self._file: tuple[int, int] | None = None  # (device, inode) at the first write
+        # the change counter's connection: open for the process's life (a pooled
+        # checkout costs four times the question, asked before every read)
+        self._counter: sqlite3.Connection | None = None
+        self._counter_lock = threading.Lock()
 
     def engines(self) -> tuple[sa.Engine, sa.Engine]:
         """WAL (readers never wait for the writer), ``synchronous=NORMAL`` (a commit
@@ -245,6 +250,30 @@ class SQLite(Dialect):
         # (microseconds, where SQLAlchemy's execution machinery costs a tenth of a ms).
         last = _driver(conn).execute("SELECT max(seq) FROM events").fetchone()[0]
         return last is not None and last > seq
+
+    def notified_newer(self, seq: int) -> bool:
+        # The log's last seq, on a connection kept open: a few microseconds. (Each
+        # statement outside a transaction reads the latest commit of any process.)
+        path = self.url.database or ""
+        if path in ("", ":memory:") or path.startswith("file:"):
+            return True  # (a connection of its own would be another database)
+        with self._counter_lock:
+            if self._counter is None:
+                self._counter = sqlite3.connect(path, timeout=30, isolation_level=None,
+                                                check_same_thread=False)
+            try:
+                last = self._counter.execute("SELECT max(seq) FROM events").fetchone()[0]
+            except sqlite3.Error:  # (gone, or not yet made): the pooled path says
+                self._counter.close()
+                self._counter = None
+                return True
+        return last is not None and last > seq
+
+    def close(self) -> None:
+        with self._counter_lock:
+            if self._counter is not None:
+                self._counter.close()
+                self._counter = None
 
     def request_task(self, conn: sa.Connection, key: str) -> str | None:
         row = _driver(conn).execute("SELECT task FROM requests WHERE key = ?",

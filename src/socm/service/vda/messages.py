@@ -1062,8 +1062,11 @@ def _load(payload: bytes) -> Any:
         raise VdaMessageError("malformed_json", f"not JSON: {error}") from None
     except ValueError:  # an integer of more digits than Python converts
         raise VdaMessageError("invalid_message", "a number has too many digits") from None
+    surrogates = _SURROGATE_ESCAPE.search(text) is not None
+    if not surrogates and text.count("{") + text.count("[") <= MAX_DEPTH:
+        return data  # (no deeper than its brackets: most messages, with no walk)
     try:
-        too_deep = _deeper_than(data, MAX_DEPTH, _SURROGATE_ESCAPE.search(text) is not None)
+        too_deep = _deeper_than(data, MAX_DEPTH, surrogates)
     except _NotJson as error:
         raise VdaMessageError("malformed_json", f"not JSON: {error}") from None
     if too_deep:

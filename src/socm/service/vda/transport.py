@@ -224,6 +224,9 @@ class VdaTransport:
                                   bool(getattr(message, "retain", False)))
             except InputError as exc:  # a command the fleet refused: logged, not fatal
                 log.warning("VDA 5050: %s", exc)
+            # The next message, if queued, comes without a pause (asyncio.Queue.get):
+            # a burst of states would keep orders and requests waiting behind it.
+            await asyncio.sleep(0)
 
     async def _outbound(self, after: int, stopping: asyncio.Event) -> None:
         while not stopping.is_set():
@@ -345,33 +348,43 @@ class VdaTransport:
         vehicle.last_state = data
         if vehicle.connection in ("UNKNOWN", "OFFLINE", "CONNECTIONBROKEN"):
             vehicle.connection = "ONLINE"  # (a state is the vehicle being there)
-        binding = vehicle.binding
-
-        def robot_and_task(fleet: Fleet, now: float
-                           ) -> tuple[str | None, str | None, str | None]:
-            name = fleet.by_vda(binding)  # (looked up again: an admin may bind it)
-            task_id = None if name is None else fleet.robots[name].task
-            task = None if task_id is None else fleet.tasks.get(task_id)
-            return name, task_id, None if task is None else task.status
-
-        robot, task_id, task_status = await self.store.run(self.store.read, robot_and_task)
-        vehicle.robot = robot
-        wanted = self._wanted(vehicle) and vehicle.factsheet is None
-        if wanted and self.clock() - vehicle.asked_factsheet > RESEND:
-            await self._ask_factsheet(vehicle)  # (again, if the first went unanswered)
-        if robot is None:  # listed (unbound), and its state changes nothing
-            return self._drop("unknown_vehicle", vehicle.key, "no robot is this vehicle")
         report = mapping.state_report(data)
         # (its battery and location are the robot's current state, not events: the
         # fleet's own rule, Fleet.report_changes)
-        battery, location, status = report.battery, report.location, report.status
+        status = report.status
         if vehicle.canceling:
             for canceled in list(vehicle.canceling):
                 if mapping.progress(data, canceled).kind == "canceled":
                     vehicle.canceling.discard(canceled)
             if vehicle.canceling and status == "idle":
                 status = "working"  # until the vehicle says its canceled order stopped
-        await self._report(robot, status=status, battery=battery, location=location)
+        given = {k: v for k, v in (("status", status), ("battery", report.battery),
+                                   ("location", report.location)) if v is not None}
+        binding, store = vehicle.binding, self.store
+
+        def reported() -> tuple[str | None, str | None, str | None]:
+            """The robot the vehicle is (looked up again: an admin may bind it), told
+            the state; and its task with the task's status. One call of the store's,
+            as a state message comes several times a second per vehicle."""
+            def robot_and_task(fleet: Fleet, now: float
+                               ) -> tuple[str | None, str | None, str | None]:
+                name = fleet.by_vda(binding)
+                task_id = None if name is None else fleet.robots[name].task
+                task = None if task_id is None else fleet.tasks.get(task_id)
+                return name, task_id, None if task is None else task.status
+
+            found = store.read(robot_and_task)
+            if found[0] is not None:
+                store.report(found[0], **given)
+            return found
+
+        robot, task_id, task_status = await self.store.run(reported)
+        vehicle.robot = robot
+        wanted = self._wanted(vehicle) and vehicle.factsheet is None
+        if wanted and self.clock() - vehicle.asked_factsheet > RESEND:
+            await self._ask_factsheet(vehicle)  # (again, if the first went unanswered)
+        if robot is None:  # listed (unbound), and its state changes nothing
+            return self._drop("unknown_vehicle", vehicle.key, "no robot is this vehicle")
         if task_id is not None:
             await self._progress(vehicle, robot, task_id, data, task_status)
 
