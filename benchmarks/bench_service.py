@@ -1,7 +1,7 @@
 """Latency and throughput of ``socm serve`` on loopback, under a live fleet's load.
 
 Run:  python benchmarks/bench_service.py [--robots 200] [--rates 100,200,300,400]
-      python benchmarks/bench_service.py --postgres --workers 2
+      python benchmarks/bench_service.py --postgres --servers 2
 
 One service process (or ``--workers N``) on SQLite (or a throw-away PostgreSQL
 cluster, ``--postgres``), started as ``socm serve`` on a model trained on a
@@ -83,18 +83,19 @@ class _Connection(asyncio.Protocol):
 
 
 class Client:
-    """A pool of :class:`_Connection` to one service, with a bearer token."""
+    """A pool of :class:`_Connection` to one service (or several processes of one, the
+    connections dealt among them in turn), with a bearer token."""
 
-    def __init__(self, url: str, token: str, connections: int):
-        parts = urlsplit(url)
-        self.host, self.port, self.size = parts.hostname, parts.port, connections
-        self.head = f"Host: {parts.netloc}\r\nAuthorization: Bearer {token}\r\n"
+    def __init__(self, urls: list[str], token: str, connections: int):
+        self.urls, self.token, self.size = urls, token, connections
         self.idle: asyncio.Queue = asyncio.Queue()
 
     async def open(self) -> None:
         loop = asyncio.get_running_loop()
-        for _ in range(self.size):
-            _, conn = await loop.create_connection(_Connection, self.host, self.port)
+        for i in range(self.size):
+            parts = urlsplit(self.urls[i % len(self.urls)])
+            _, conn = await loop.create_connection(_Connection, parts.hostname, parts.port)
+            conn.head = f"Host: {parts.netloc}\r\nAuthorization: Bearer {self.token}\r\n"
             self.idle.put_nowait(conn)
 
     async def call(self, method: str, path: str, body=None) -> tuple[int, object]:
@@ -103,7 +104,7 @@ class Client:
         try:
             conn.waiter = asyncio.get_running_loop().create_future()
             conn.transport.write(
-                f"{method} {quote(path, safe='/?&=')} HTTP/1.1\r\n{self.head}Content-Type: "
+                f"{method} {quote(path, safe='/?&=')} HTTP/1.1\r\n{conn.head}Content-Type: "
                 f"application/json\r\nContent-Length: {len(data)}\r\n\r\n".encode() + data)
             status, raw = await conn.waiter
         finally:
@@ -226,9 +227,10 @@ async def read_robots(client: Client, into: list[float], fleet: Fleet) -> None:
         await asyncio.sleep(0.1)
 
 
-async def run(url: str, token: str, robots: list[str], task_ids: list[str],
+async def run(urls: list[str], token: str, robots: list[str], task_ids: list[str],
               features: list[str], args) -> None:
-    client = Client(url, token, args.connections)
+    url = urls[0]
+    client = Client(urls, token, args.connections)
     await client.open()
     readers = None
     if args.followers:
@@ -313,7 +315,12 @@ def main() -> None:
     ap.add_argument("--task-seconds", type=float, default=0.5)
     ap.add_argument("--drops", type=int, default=50)
     ap.add_argument("--connections", type=int, default=128)
-    ap.add_argument("--workers", type=int, default=1)
+    ap.add_argument("--workers", type=int, default=1,
+                    help="worker processes of one socm serve (one socket: the kernel does "
+                         "not deal keep-alive connections among them evenly)")
+    ap.add_argument("--servers", type=int, default=1,
+                    help="socm serve processes on one PostgreSQL, each on its port, the "
+                         "connections dealt among them (as behind a load balancer)")
     ap.add_argument("--queued", type=int, default=0,
                     help="tasks no online robot can do, queued before the rates")
     ap.add_argument("--followers", type=int, default=0,
@@ -330,19 +337,27 @@ def main() -> None:
             os.environ[name] = str(max(256, args.followers + 16))
     pg = Postgres() if args.postgres else None
     db = pg.start() if pg else f"sqlite:///{root / 'fleet.db'}"
-    server = Server(model, db, root, "--workers", str(args.workers)).start()
+    if args.servers > 1 and not pg:
+        ap.error("--servers needs --postgres (SQLite is one host's file)")
+    servers = [Server(model, db, root, "--workers", str(args.workers)).start()]
+    servers += [Server(model, db, root, "--workers", str(args.workers)).start()
+                for _ in range(args.servers - 1)]
     backend = "PostgreSQL" if pg else "SQLite"
-    print(f"socm serve: {backend}, {args.workers} process(es), {args.robots} robots, "
+    shape = (f"{args.servers} socm serve processes" if args.servers > 1
+             else f"{args.workers} process(es)")
+    print(f"socm serve: {backend}, {shape}, {args.robots} robots, "
           f"{args.tasks} learned tasks x {args.features} features; each robot reports at 1 "
           f"Hz, tasks last {args.task_seconds:g} s, {args.followers} event followers")
     # the load generator's own collector pauses would be charged to the service
     gc.collect()
     gc.disable()
     try:
-        asyncio.run(run(server.url, server.token, [r.name for r in scn.robots],
-                        [t.id for t in scn.tasks], list(scn.feature_names), args))
+        asyncio.run(run([s.url for s in servers], servers[0].token,
+                        [r.name for r in scn.robots], [t.id for t in scn.tasks],
+                        list(scn.feature_names), args))
     finally:
-        server.kill()
+        for server in servers:
+            server.kill()
         if pg:
             pg.stop()
 

@@ -140,8 +140,9 @@ def test_a_vehicle_repeating_running_takes_no_write(vda, monkeypatch):
     action = broker.of("order")[-1]["nodes"][-1]["actions"][0]
     running = {"actionId": action["actionId"], "actionType": "noop", "actionStatus": "RUNNING"}
     writes = []
-    real = store.write
-    monkeypatch.setattr(store, "write", lambda *a, **k: writes.append(1) or real(*a, **k))
+    real = store.write_many
+    monkeypatch.setattr(store, "write_many",
+                        lambda *a, **k: writes.append(1) or real(*a, **k))
     for header in range(1, 11):
         run(vda.handle(topic("agv2", "state"), state("agv2", header, version,
                                                      orderId=door.id,

@@ -31,4 +31,4 @@ async def put_planner(body: PlannerIn, store: Store, who: Caller):
         events = fleet.use_planner(body.planner, now, by=who.name)
         return _planner(fleet), events
 
-    return respond(await store.run(store.write, command))
+    return respond(await store.commit(command))

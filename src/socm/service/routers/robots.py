@@ -38,7 +38,7 @@ async def register_robot(body: RobotIn, store: Store, who: Caller):
             vda=body.vda.model_dump() if body.vda else None)
         return _robot(fleet, events[0].robot, now), events
 
-    return respond(await store.run(store.write, command, beat=body.name),
+    return respond(await store.commit(command, beat=body.name),
                    status.HTTP_201_CREATED)
 
 
@@ -50,7 +50,7 @@ async def get_robot(name: RobotName, store: Store, who: Caller):
 @router.delete("/{name:path}", status_code=status.HTTP_204_NO_CONTENT)
 async def remove_robot(name: RobotName, store: Store, who: Caller):
     who.require("admin", "removing a robot")
-    await store.run(store.write, lambda fleet, now: (None, fleet.remove_robot(name, now)))
+    await store.commit(lambda fleet, now: (None, fleet.remove_robot(name, now)))
     return Response(status_code=status.HTTP_204_NO_CONTENT)
 
 
@@ -59,7 +59,7 @@ async def report_state(name: RobotName, body: RobotStateIn, store: Store, who: C
     """A robot's report, and its heartbeat: send one at least every heartbeat timeout."""
     if not who.is_robot(name):
         who.require("admin", f"reporting the state of robot '{name}'")
-    return respond(await store.run(
-        store.report, name, status=body.status, battery=body.battery,
+    return respond(await store.report_async(
+        name, status=body.status, battery=body.battery,
         location=body.location.model_dump() if body.location else None,
         capabilities=body.capabilities))

@@ -37,7 +37,7 @@ async def submit_task(body: TaskIn, store: Store, who: Caller):
             action=body.action.model_dump() if body.action else None, loc=("body",))
         return (task_out(task), bool(events)), events
 
-    task, created = await store.run(store.write, command)
+    task, created = await store.commit(command)
     return respond(task, status.HTTP_201_CREATED if created else status.HTTP_200_OK)
 
 
@@ -78,7 +78,7 @@ async def _progress(store: Store, who, task_id: str, verb: str, step):
         events = step(fleet, now)
         return task_out(task), events  # the task after the step (and any requeue)
 
-    return respond(await store.run(store.write, command))
+    return respond(await store.commit(command))
 
 
 @router.post("/{task_id}/start", response_model=TaskOut)
@@ -108,4 +108,4 @@ async def cancel_task(task_id: TaskId, store: Store, who: Caller):
         events = fleet.cancel(task_id, now, by=who.name)
         return task_out(fleet.task(task_id)), events
 
-    return respond(await store.run(store.write, command))
+    return respond(await store.commit(command))

@@ -45,7 +45,7 @@ from ..auth import Principal
 from ..migrations import upgrade
 from ..schemas import event_out, robot_out
 from . import models
-from .dialect import dialect_for
+from .dialect import dialect_for, unwrap
 from .events import EventLog
 from .locking import Guard, Unavailable, WriteLock
 from .snapshots import SNAPSHOT_EVENTS, SNAPSHOT_SECONDS, Snapshots
@@ -161,29 +161,66 @@ class FleetStore:
               beat: str | None = None) -> T:
         """Run ``command(fleet, now)`` -> ``(result, events)`` under the database's write
         lock and commit its events (and ``beat``'s heartbeat) before returning."""
+        outcome: T = unwrap(self.write_many([(command, beat)])[0])
+        return outcome
+
+    async def commit(self, command: Callable[[Fleet, float], tuple[T, list[Event]]],
+                     beat: str | None = None) -> T:
+        """:meth:`write` for async code: on PostgreSQL, writes that wait their turn
+        meanwhile are committed with it in one transaction (:meth:`write_many`)."""
+        outcome: T = await self._runner.batched(self.write_many, (command, beat))
+        return outcome
+
+    def write_many(self, writes: list[tuple[Callable[[Fleet, float], tuple[Any, list[Event]]],
+                                            str | None]]) -> list[Any]:
+        """Run each ``(command, beat)`` of ``writes`` as :meth:`write` does, in order, in
+        one transaction and one commit: a group commit (one round of the database-wide
+        lock and its round trips for all). Returns each one's result, or the exception
+        it raised: a command that raises without changing the fleet is refused alone,
+        and the others go on. If one raises after changing the fleet, nothing is
+        committed, the fleet is rebuilt, and each is run again on its own; if the
+        commit fails, every one fails with its error."""
         with self._exclusive:
             fleet = self.fleet
             applied = fleet.applied
+            outcomes: list[Any] = []
             try:
                 with self._lock.transaction() as conn:
                     self._catch_up(conn)
                     applied = fleet.applied
-                    result, new = command(fleet, self.clock())
+                    new: list[Event] = []
+                    beats: dict[str, Any] = {}
+                    for command, beat in writes:
+                        before = fleet.applied
+                        try:
+                            result, events = command(fleet, self.clock())
+                        except Exception as exc:
+                            if fleet.applied != before or len(writes) == 1:
+                                raise
+                            outcomes.append(exc)  # refused, and nothing changed
+                            continue
+                        outcomes.append(result)
+                        new += events
+                        if beat is not None and beat in fleet.robots:
+                            beats[beat] = self.heartbeats.of(fleet.robots[beat])
                     fleet.seq = self.log.append(conn, new, fleet.seq)
-                    if beat is not None and beat in fleet.robots:
-                        self.heartbeats.write(conn, {beat: self.heartbeats.of(
-                            fleet.robots[beat])})
-                if new and self._on_commit:  # committed: its followers have it at once
-                    first = fleet.seq - len(new) + 1  # (one whose loop ended is not told)
-                    told = [event_out(replace(e, seq=first + i)) for i, e in enumerate(new)]
-                    for tell in list(self._on_commit.values()):
-                        with contextlib.suppress(RuntimeError):
-                            tell(told)
-                return result
-            except BaseException:
-                if fleet.applied != applied:  # changed in memory, not committed
+                    if beats:
+                        self.heartbeats.write(conn, beats)
+            except BaseException as exc:
+                changed = fleet.applied != applied
+                if changed:  # changed in memory, not committed
                     self._rebuild()
+                if changed and len(writes) > 1 and isinstance(exc, Exception) \
+                        and not isinstance(exc, Unavailable | sa.exc.DBAPIError):
+                    return [_outcome_of(self.write, *one) for one in writes]
                 raise
+            if new and self._on_commit:  # committed: its followers have it at once
+                first = fleet.seq - len(new) + 1  # (one whose loop ended is not told)
+                told = [event_out(replace(e, seq=first + i)) for i, e in enumerate(new)]
+                for tell in list(self._on_commit.values()):
+                    with contextlib.suppress(RuntimeError):
+                        tell(told)
+            return outcomes
 
     def report(self, name: str, **state: Any) -> dict:
         """A robot's report (:meth:`Fleet.report`), answered with the robot. One that
@@ -192,22 +229,31 @@ class FleetStore:
         :meth:`flush_heartbeats` (the sweeper does, every period), so a fleet's
         once-a-second reports do not each take the database's write lock. One that
         changes more is committed, events and heartbeat, before the answer."""
+        beat = self._heartbeat(name, state)
+        return beat if beat is not None else self.write(_reported(name, state), beat=name)
+
+    async def report_async(self, name: str, **state: Any) -> dict:
+        """:meth:`report` for async code (its write committed as :meth:`commit`'s)."""
+        beat = await self.run(self._heartbeat, name, state)
+        if beat is not None:
+            return beat
+        answer: dict = await self.commit(_reported(name, state), beat=name)
+        return answer
+
+    def _heartbeat(self, name: str, state: dict[str, Any]) -> dict | None:
+        """The robot's report kept as a heartbeat, answered with the robot, when it
+        changes nothing an event records; else ``None`` (to be committed)."""
         with self._exclusive:
             self._refresh()
             fleet = self.fleet
-            if not fleet.report_changes(name, **state):
-                now = self.clock()
-                robot = fleet.robots[name]
-                fleet.telemetry(name, battery=state.get("battery"),
-                                location=state.get("location"))
-                self.heartbeats.beat(name, robot, now)
-                return robot_out(robot, now, fleet.heartbeat_timeout)
-
-            def command(fleet: Fleet, now: float) -> tuple[dict, list[Event]]:
-                events = fleet.report(name, now, **state)
-                return robot_out(fleet.robot(name), now, fleet.heartbeat_timeout), events
-
-            return self.write(command, beat=name)
+            if fleet.report_changes(name, **state):
+                return None
+            now = self.clock()
+            robot = fleet.robots[name]
+            fleet.telemetry(name, battery=state.get("battery"),
+                            location=state.get("location"))
+            self.heartbeats.beat(name, robot, now)
+            return robot_out(robot, now, fleet.heartbeat_timeout)
 
     def committed_seq(self) -> int:
         """The last ``seq`` this process knows to be committed (taken under the fleet's
@@ -548,6 +594,23 @@ class SteadyClock:
 
     def __call__(self) -> float:
         return self._offset + self._steady()
+
+
+def _reported(name: str, state: dict[str, Any]
+              ) -> Callable[[Fleet, float], tuple[dict, list[Event]]]:
+    """The command of a robot's report that is more than a heartbeat."""
+    def command(fleet: Fleet, now: float) -> tuple[dict, list[Event]]:
+        events = fleet.report(name, now, **state)
+        return robot_out(fleet.robot(name), now, fleet.heartbeat_timeout), events
+    return command
+
+
+def _outcome_of(write: Callable[..., Any], *args: Any) -> Any:
+    """What ``write(*args)`` returns, or the exception it raises."""
+    try:
+        return write(*args)
+    except Exception as exc:
+        return exc
 
 
 def _empty(conn: sa.Connection, table: sa.Table) -> bool:

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import abc
 import asyncio
+import collections
 import concurrent.futures
 import contextlib
 import fcntl
@@ -33,7 +34,7 @@ from ...core.errors import InputError
 from .. import db
 
 __all__ = ["Dialect", "Inline", "Leadership", "OneThread", "PostgreSQL", "Runner", "SQLite",
-           "dialect_for"]
+           "dialect_for", "unwrap"]
 
 T = TypeVar("T")
 
@@ -55,6 +56,10 @@ def dialect_for(url: str) -> Dialect:
                      "postgresql+psycopg://...", ("--db",), code="invalid_choice")
 
 
+#: Most calls one write transaction of a :class:`OneThread` runner commits together.
+MAX_BATCH = 64
+
+
 class Runner(abc.ABC):
     """Where the store's blocking calls run when async code makes them."""
 
@@ -63,8 +68,21 @@ class Runner(abc.ABC):
         """``method(*args, **kwargs)``."""
 
     @abc.abstractmethod
+    async def batched(self, run: Callable[[list[Any]], list[Any]], item: Any) -> Any:
+        """``run(items)[i]`` for this ``item``, where ``items`` may hold others' items
+        waiting beside it for the same ``run`` (a group commit); an outcome that is an
+        exception is raised to its caller alone."""
+
+    @abc.abstractmethod
     def close(self) -> None:
         """Wait for the calls under way, and run no more."""
+
+
+def unwrap(outcome: Any) -> Any:
+    """``outcome``, raised when it is an exception (a batched call's outcome)."""
+    if isinstance(outcome, BaseException):
+        raise outcome
+    return outcome
 
 
 class Inline(Runner):
@@ -73,22 +91,91 @@ class Inline(Runner):
     async def __call__(self, method: Callable[..., T], *args: Any, **kwargs: Any) -> T:
         return method(*args, **kwargs)
 
+    async def batched(self, run: Callable[[list[Any]], list[Any]], item: Any) -> Any:
+        return unwrap(run([item])[0])  # (nothing waits beside it: the loop is here)
+
     def close(self) -> None:
         """Nothing runs apart."""
 
 
 class OneThread(Runner):
-    """In one thread of the store's (its work is serial under the fleet's mutex anyway)."""
+    """In one thread of the store's (its work is serial under the fleet's mutex anyway).
+    Writes that queue up while the thread is busy are handed to their ``run``
+    together, up to :data:`MAX_BATCH`: one transaction, one round of the
+    database-wide lock and one commit for all of them."""
 
     def __init__(self) -> None:
-        self._pool = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="socm-store")
+        self._jobs: collections.deque[tuple[Any, Any, concurrent.futures.Future]] = \
+            collections.deque()
+        self._ready = threading.Condition()
+        self._closed = False
+        self._thread = threading.Thread(target=self._work, name="socm-store", daemon=True)
+        self._thread.start()
 
     async def __call__(self, method: Callable[..., T], *args: Any, **kwargs: Any) -> T:
-        call = functools.partial(method, *args, **kwargs)
-        return await asyncio.get_running_loop().run_in_executor(self._pool, call)
+        return await self._put(None, functools.partial(method, *args, **kwargs))
+
+    async def batched(self, run: Callable[[list[Any]], list[Any]], item: Any) -> Any:
+        return await self._put(run, item)
+
+    async def _put(self, run: Any, job: Any) -> Any:
+        done: concurrent.futures.Future = concurrent.futures.Future()
+        with self._ready:
+            if self._closed:
+                raise RuntimeError("the store's runner is closed")
+            self._jobs.append((run, job, done))
+            self._ready.notify()
+        return await asyncio.wrap_future(done)
+
+    def _work(self) -> None:
+        while True:
+            with self._ready:
+                while not self._jobs and not self._closed:
+                    self._ready.wait()
+                if not self._jobs:
+                    return
+                run, job, done = self._jobs.popleft()
+                together = [(job, done)]
+                if run is not None and self._jobs:
+                    # the other writes waiting come along, ahead of any reads between
+                    # (requests in flight together: none was answered before another)
+                    rest: collections.deque[tuple[Any, Any, concurrent.futures.Future]] = \
+                        collections.deque()
+                    for waiting in self._jobs:
+                        if waiting[0] == run and len(together) < MAX_BATCH:
+                            together.append((waiting[1], waiting[2]))
+                        else:
+                            rest.append(waiting)
+                    self._jobs = rest
+            # (a call whose caller has gone, a request canceled, is not made)
+            together = [(item, f) for item, f in together if f.set_running_or_notify_cancel()]
+            if not together:
+                continue
+            if run is None:
+                _settle(done, job)
+                continue
+            try:
+                outcomes = run([item for item, _ in together])
+            except BaseException as exc:  # (the batch as a whole: each caller is told)
+                outcomes = [exc] * len(together)
+            for (_, future), outcome in zip(together, outcomes, strict=True):
+                if isinstance(outcome, BaseException):
+                    future.set_exception(outcome)
+                else:
+                    future.set_result(outcome)
 
     def close(self) -> None:
-        self._pool.shutdown(wait=True)
+        with self._ready:
+            self._closed = True
+            self._ready.notify()
+        self._thread.join()
+
+
+def _settle(future: concurrent.futures.Future, call: Callable[[], Any]) -> None:
+    try:
+        future.set_result(call())
+    except BaseException as exc:
+        future.set_exception(exc)
 
 
 class Leadership(abc.ABC):

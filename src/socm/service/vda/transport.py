@@ -337,7 +337,7 @@ class VdaTransport:
                 return None, []
             return None, fleet.register_robot(name, capabilities, now, vda=binding)
 
-        await self.store.run(self.store.write, command)
+        await self.store.commit(command)
         log.info("VDA 5050: onboarded %s as robot %r: %s", vehicle.key, name,
                  ", ".join(capabilities) or "no features")
         vehicle.robot = name
@@ -424,7 +424,7 @@ class VdaTransport:
             if task_id not in vehicle.sent or self.clock() - vehicle.sent[task_id] > RESEND:
                 await self._send_order(vehicle, task_id)  # it does not show the order
             return
-        await self.store.run(self.store.write, command)
+        await self.store.commit(command)
         if step.kind == "finished":
             await self._team_done(task_id, name)
 
@@ -443,11 +443,11 @@ class VdaTransport:
                         return None, []
             return None, fleet.complete(task_id, now, by=by)
 
-        await self.store.run(self.store.write, command)
+        await self.store.commit(command)
 
     async def _report(self, robot: str, **state: Any) -> None:
         given = {k: v for k, v in state.items() if v is not None}
-        await self.store.run(self.store.report, robot, **given)
+        await self.store.report_async(robot, **given)
 
     # -- outbound -------------------------------------------------------------------------
     async def on_event(self, event: dict[str, Any]) -> None:
