@@ -8,11 +8,13 @@ import shutil
 import sqlite3
 import subprocess
 import sys
+import threading
+import time
 
 import pytest
 import sqlalchemy as sa
 from fastapi.testclient import TestClient
-from service_helpers import Clock
+from service_helpers import Clock, until
 
 from socm.service import FleetStore, create_app
 from socm.service.store.locking import Guard, Unavailable
@@ -76,3 +78,51 @@ def test_a_database_become_read_only_says_so_rather_than_retry():
     with pytest.raises(Unavailable, match="; retry$"), Guard():
         raise sa.exc.OperationalError("UPDATE ...", {}, sqlite3.OperationalError(
             "database is locked"))
+
+
+def test_a_write_the_database_fails_is_read_back_apart_and_reads_are_never_held(
+        tmp_path, paper_file, monkeypatch):
+    """A commit that fails leaves the fleet in memory holding what was not committed:
+    it is read back from the database in a thread, and meanwhile a read is refused at
+    once (503, retry) instead of waiting out the read-back, however long the log."""
+    store = FleetStore(f"sqlite:///{tmp_path / 'fleet.db'}")
+    store.open(paper_file.read_bytes())
+    store.report("Robot #2", status="idle")
+    real_append, real_read_back = store.log.append, store._read_back
+    reading = threading.Event()
+
+    def full_disk(conn, new, last):
+        real_append(conn, new, last)
+        raise sa.exc.OperationalError("INSERT ...", {}, sqlite3.OperationalError(
+            "database or disk is full"))
+
+    def slow_read_back(conn):
+        reading.set()
+        time.sleep(1.0)  # (a long log)
+        return real_read_back(conn)
+
+    monkeypatch.setattr(store.log, "append", full_disk)
+    monkeypatch.setattr(store, "_read_back", slow_read_back)
+    with pytest.raises(Unavailable, match="retry$"):
+        store.write(lambda fleet, now: (None, fleet.submit("Door", now)[1]))
+    monkeypatch.setattr(store.log, "append", real_append)
+    until("the read-back under way", reading.is_set, 10)
+    t = time.monotonic()
+    with pytest.raises(Unavailable, match="being read back") as caught:
+        store.read(lambda fleet, now: fleet.seq)
+    assert time.monotonic() - t < 0.2 and caught.value.code == "unavailable"
+    robots = until("the fleet read back", lambda: _or_none(
+        lambda: store.read(lambda fleet, now: (fleet.tasks, fleet.robots["Robot #2"]))), 10)
+    tasks, robot = robots
+    assert tasks == {} and (robot.status, robot.task) == ("idle", None)  # as committed
+    door = store.write(lambda fleet, now: (lambda t: (t[0], t[1]))(fleet.submit("Door", now)))
+    assert door.assigned_to == ["Robot #2"] and door.id == "task-1"
+    store.close()
+
+
+def _or_none(call):
+    try:
+        return call()
+    except Unavailable:
+        return None
+

@@ -74,6 +74,8 @@ class FleetStore:
         self.dialect = dialect_for(url)
         self.write_engine, self.read_engine = self.dialect.engines()
         self._fleet: Fleet | None = None  # loaded by open
+        self._reading_back = False  # (after a failed write, in a thread: _read_back_apart)
+        self._closing = threading.Event()
         self.model_id: int | None = None  # of the model the fleet allocates with
         self._on_commit: dict[int, Callable[[list[dict]], None]] = {}  # by id: who is told
         self.log = EventLog(self.dialect)
@@ -91,6 +93,9 @@ class FleetStore:
     def fleet(self) -> Fleet:
         """The fleet in memory, as this process last read or changed it."""
         if self._fleet is None:
+            if self._reading_back:
+                raise Unavailable("the fleet is being read back from the database after a "
+                                  "write the database refused; nothing was changed; retry")
             raise RuntimeError(_NOT_OPEN)
         return self._fleet
 
@@ -139,6 +144,7 @@ class FleetStore:
         return await self._runner(method, *args, **kwargs)
 
     def close(self) -> None:
+        self._closing.set()
         self._runner.close()
         try:
             if self._fleet is not None:
@@ -208,10 +214,12 @@ class FleetStore:
                         self.heartbeats.write(conn, beats)
             except BaseException as exc:
                 changed = fleet.applied != applied
+                if changed and _database_failed(exc):  # (a full disk, a lost server, ...)
+                    self._read_back_apart()
+                    raise
                 if changed:  # changed in memory, not committed
                     self._rebuild()
-                if changed and len(writes) > 1 and isinstance(exc, Exception) \
-                        and not isinstance(exc, Unavailable | sa.exc.DBAPIError):
+                if changed and len(writes) > 1 and isinstance(exc, Exception):
                     return [_outcome_of(self.write, *one) for one in writes]
                 raise
             if new and self._on_commit:  # committed: its followers have it at once
@@ -524,42 +532,70 @@ class FleetStore:
         log (on opening, and after a failed write). With ``grace``, every robot not
         offline has a full heartbeat timeout to report again."""
         with self.read_engine.connect() as conn:
-            snapshot = self.snapshots.latest(conn)
-            model_id = self.log.last_model_id(
-                conn, None if snapshot is None else snapshot.get("model_id"))
-            self.model_id = model_id
-            model = models.load(conn, model_id)
-
-            def new() -> Fleet:
-                return Fleet(model, self.heartbeat_timeout, speed=self.speed,
-                             keep_finished=KEEP_FINISHED, load_task=self._stored_task,
-                             find_request=self._stored_request)
-            fleet, after = new(), 0
-            if snapshot is not None:
-                try:
-                    restore(fleet, snapshot)
-                    after = fleet.seq
-                except (ValueError, KeyError, TypeError) as exc:  # the whole log, then
-                    logging.getLogger("socm.service").warning(
-                        "snapshot at seq %s not read (%s): replaying the log",
-                        snapshot.get("seq"), exc)
-                    fleet = new()
-            if after == 0:  # (the whole log: it must begin at the beginning)
-                first = conn.execute(sa.select(sa.func.min(db.events.c.seq))).scalar()
-                if first is not None and first > 1:
-                    raise InputError(f"the event log was compacted (it begins at event "
-                                     f"{first}) and no snapshot of it can be read: restore "
-                                     "the database from a backup", ("db",),
-                                     code="invalid_input")
-            self.log.replay(conn, fleet, after)
-            self.heartbeats.forget_rows()
-            self.heartbeats.refresh(conn, fleet.robots)
-        self._fleet = fleet
+            fleet, model_id = self._read_back(conn)
+            with self._exclusive:  # (a moment: the fleet is read, its heartbeats and swap)
+                self.model_id = model_id
+                self.heartbeats.forget_rows()
+                self.heartbeats.refresh(conn, fleet.robots)
+                self._fleet, self._reading_back = fleet, False
         if grace:  # (from now on this clock: a stamp of another clock may be ahead)
             now = self.clock()
             for robot in fleet.robots.values():
                 if robot.status != "offline":
                     robot.last_report = now
+
+    def _read_back_apart(self) -> None:
+        """After a write the database refused, the fleet in memory holds what was not
+        committed: it is read back in a thread of its own (a long log takes seconds),
+        and meanwhile every call that needs it is refused at once (503, retry) while the
+        event loop, ``/health`` and the event streams run on."""
+        self._fleet, self._reading_back = None, True
+
+        def read_back() -> None:
+            wait = 0.05
+            while not self._closing.is_set():
+                try:
+                    self._rebuild()
+                    return
+                except Exception as exc:  # (the database still away: again, later)
+                    logging.getLogger("socm.service").warning(
+                        "reading the fleet back failed (%s); again in %.2f s", exc, wait)
+                    self._closing.wait(wait)
+                    wait = min(2.0, wait * 2)
+
+        threading.Thread(target=read_back, name="socm-read-back", daemon=True).start()
+
+    def _read_back(self, conn: sa.Connection) -> tuple[Fleet, int]:
+        """A new fleet from the database (:meth:`_rebuild`'s), touching nothing of the
+        store's; and the model it allocates with."""
+        snapshot = self.snapshots.latest(conn)
+        model_id = self.log.last_model_id(
+            conn, None if snapshot is None else snapshot.get("model_id"))
+        model = models.load(conn, model_id)
+
+        def new() -> Fleet:
+            return Fleet(model, self.heartbeat_timeout, speed=self.speed,
+                         keep_finished=KEEP_FINISHED, load_task=self._stored_task,
+                         find_request=self._stored_request)
+        fleet, after = new(), 0
+        if snapshot is not None:
+            try:
+                restore(fleet, snapshot)
+                after = fleet.seq
+            except (ValueError, KeyError, TypeError) as exc:  # the whole log, then
+                logging.getLogger("socm.service").warning(
+                    "snapshot at seq %s not read (%s): replaying the log",
+                    snapshot.get("seq"), exc)
+                fleet = new()
+        if after == 0:  # (the whole log: it must begin at the beginning)
+            first = conn.execute(sa.select(sa.func.min(db.events.c.seq))).scalar()
+            if first is not None and first > 1:
+                raise InputError(f"the event log was compacted (it begins at event "
+                                 f"{first}) and no snapshot of it can be read: restore "
+                                 "the database from a backup", ("db",),
+                                 code="invalid_input")
+        self.log.replay(conn, fleet, after)
+        return fleet, model_id
 
     def _stored_task(self, task_id: str) -> TaskState:
         """A task the fleet no longer holds, from its events (by the index on ``task``);
@@ -594,6 +630,12 @@ class SteadyClock:
 
     def __call__(self) -> float:
         return self._offset + self._steady()
+
+
+def _database_failed(exc: BaseException) -> bool:
+    """Did the database fail the write (not the command refuse it)?"""
+    return isinstance(exc, sa.exc.SQLAlchemyError) or (
+        isinstance(exc, InputError) and exc.code == "unavailable")
 
 
 def _reported(name: str, state: dict[str, Any]
