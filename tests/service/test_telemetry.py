@@ -74,3 +74,35 @@ def test_a_heartbeat_kept_back_does_not_overwrite_a_newer_one_written(url):
     assert other.fleet.robots["Robot #3"].battery == 0.5
     other.close()
     store.close()
+
+
+def test_a_heartbeat_older_than_a_dispatch_keeps_where_the_robot_was_sent(url):
+    """Another process's heartbeat, written after this one sent the robot to a task's
+    place but heard before, does not undo the destination (planners time the travel
+    from it); one heard after does."""
+    from service_helpers import Clock
+
+    clock = Clock()
+    one, other = FleetStore(url, clock=clock), FleetStore(url, clock=clock)
+    one.open()
+    other.open()
+    other.report("Robot #2", status="idle", location={"x": 0.0, "y": 0.0})
+    clock.advance(1.0)
+    other.report("Robot #2", location={"x": 1.0, "y": 0.0})  # a heartbeat, kept back
+    clock.advance(1.0)
+    one.read(lambda fleet, now: None)  # (caught up with the status)
+    door = one.write(lambda fleet, now: (lambda t: (t[0], t[1]))(
+        fleet.submit("Door", now, location={"x": 9.0, "y": 9.0})))
+    assert door.assigned_to == ["Robot #2"]
+    robot = one.fleet.robots["Robot #2"]
+    assert robot.bound_for == {"x": 9.0, "y": 9.0}
+    other.flush_heartbeats()  # the older heartbeat reaches the database now
+    one.sweep()
+    assert robot.location == {"x": 1.0, "y": 0.0} and robot.bound_for == {"x": 9.0, "y": 9.0}
+    clock.advance(1.0)
+    other.report("Robot #2", location={"x": 2.0, "y": 0.0})  # heard after it was sent
+    other.flush_heartbeats()
+    one.sweep()
+    assert robot.location == {"x": 2.0, "y": 0.0} and robot.bound_for is None
+    one.close()
+    other.close()

@@ -567,6 +567,7 @@ class Fleet:
             robot = self.robots[event.robot]
             if data["location"] is not None:
                 robot.bound_for, robot.arrives = data["location"], data["eta"]
+                robot.sent_at = t
         elif kind == EventType.TASK_SUBMITTED:
             task = TaskState.submitted(event)
             self.tasks[task.id] = task
@@ -604,11 +605,13 @@ class Fleet:
                 self._idle.discard(name)
                 if task.location is not None:  # on its way there
                     robot.bound_for, robot.arrives = task.location, task.eta.get(name, t)
+                    robot.sent_at = t
         elif kind == EventType.TASK_STARTED:
             for name in task.assigned_to:  # they are all there
                 robot = self.robots[name]
                 if task.location is not None:
                     robot.bound_for, robot.arrives = task.location, min(robot.arrives, t)
+                    robot.sent_at = t
         elif kind == EventType.TASK_REQUEUED:
             self._queued[task.id] = task
             self._note(self.entered_log, task.id)

@@ -25,7 +25,7 @@ if TYPE_CHECKING:
 __all__ = ["VERSION", "restore", "take"]
 
 #: The snapshot format's version: a snapshot of another is not read (the log is).
-VERSION = 1
+VERSION = 2
 
 
 def take(fleet: Fleet) -> dict[str, Any]:
@@ -55,7 +55,7 @@ def restore(fleet: Fleet, data: dict[str, Any]) -> None:
         fleet.robots[r["name"]] = RobotState(
             r["name"], dict(r["capabilities"]), r["status"], r["battery"], r["location"],
             r["last_report"], r["task"], r["bound_for"], r["arrives"], r["vda"],
-            None if r["actions"] is None else tuple(r["actions"]))
+            None if r["actions"] is None else tuple(r["actions"]), sent_at=r["sent_at"])
     for t in data["tasks"]:
         task = TaskState(**{**t, "query": Query.parse(t["query"])})
         fleet.tasks[task.id] = task
@@ -77,7 +77,7 @@ def _robot(r: RobotState) -> dict[str, Any]:
     return {"name": r.name, "capabilities": dict(r.capabilities), "status": r.status,
             "battery": r.battery, "location": _copy(r.location),
             "last_report": r.last_report, "task": r.task, "bound_for": _copy(r.bound_for),
-            "arrives": r.arrives, "vda": _copy(r.vda),
+            "arrives": r.arrives, "sent_at": r.sent_at, "vda": _copy(r.vda),
             "actions": None if r.actions is None else list(r.actions)}
 
 

@@ -57,6 +57,7 @@ class RobotState:
     arrives: float = 0.0               # when it is there
     vda: dict[str, str] | None = None  # its VDA 5050 manufacturer and serialNumber
     actions: tuple[str, ...] | None = None  # the action types it can do (None: any)
+    sent_at: float = 0.0  # when it was sent to bound_for (an older heartbeat keeps it)
 
     def stale(self, now: float, timeout: float) -> bool:
         return now - self.last_report > timeout

@@ -97,19 +97,22 @@ class Heartbeats:
             if robot is not None and self._stored.get(name) != beat:
                 heard = at if now is None or name not in self._stored else now
                 robot.last_report = max(robot.last_report, heard)
-                _take(robot, battery, location)
+                _take(robot, at, battery, location)
             self._stored[name] = beat
         for name, (at, battery, location) in self.pending.items():
             if (robot := robots.get(name)) is not None:
                 robot.last_report = max(robot.last_report, at)
-                _take(robot, battery, location)
+                _take(robot, at, battery, location)
 
 
-def _take(robot: RobotState, battery: float | None, location: Location | None) -> None:
-    """A heartbeat's battery and location, as the robot's own (those it does not say,
-    as they were)."""
+def _take(robot: RobotState, at: float, battery: float | None,
+          location: Location | None) -> None:
+    """A heartbeat of time ``at``: its battery and location as the robot's own (those
+    it does not say, as they were); where it was sent stays, unless it was heard after
+    it was sent (a heartbeat flushed late by another process predates it)."""
     if battery is not None:
         robot.battery = battery
     if location is not None and location != robot.location:
         robot.location = {"x": float(location["x"]), "y": float(location["y"])}
-        robot.bound_for = None
+        if at > robot.sent_at:
+            robot.bound_for = None
