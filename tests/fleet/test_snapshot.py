@@ -54,3 +54,15 @@ def test_a_snapshot_of_another_version_is_refused(paper):
     data = take(fleet)
     with pytest.raises(ValueError, match="version"):
         restore(Fleet(paper), {**data, "version": VERSION + 1})
+
+
+def test_a_snapshot_of_version_1_is_read_with_no_time_sent(paper):
+    """Version 1 had no ``sent_at``: a database compacted under it still opens."""
+    fleet = Fleet(paper)
+    fleet.register_robot("R", ["Land"], now=0.0)
+    data = take(fleet)
+    old = {**data, "version": 1,
+           "robots": [{k: v for k, v in r.items() if k != "sent_at"} for r in data["robots"]]}
+    restored = Fleet(paper)
+    restore(restored, old)
+    assert take(restored) == data and restored.robots["R"].sent_at == 0.0

@@ -14,6 +14,7 @@ from service_helpers import check_no_double_dispatch
 from socm.fleet import FleetError
 from socm.service import FleetStore
 from socm.service.store.dialect import MAX_BATCH, OneThread
+from socm.service.store.locking import Unavailable
 
 
 class Writer:
@@ -151,3 +152,28 @@ def test_concurrent_submissions_on_postgresql_share_transactions_and_book_no_rob
         other.close()
     finally:
         store.close()
+
+
+def test_a_database_error_in_one_command_fails_the_batch_not_that_caller_alone(
+        tmp_path, paper_file):
+    """A command's own query that the database fails has failed the transaction the
+    batch shares: every caller is told (a 503 each), and nothing is committed."""
+    import sqlite3
+
+    import sqlalchemy as sa
+
+    store = FleetStore(f"sqlite:///{tmp_path / 'fleet.db'}")
+    store.open(paper_file.read_bytes())
+    store.report("Robot #2", status="idle")
+    seq = store.fleet.seq
+
+    def lost(fleet, now):
+        raise sa.exc.OperationalError("SELECT ...", {}, sqlite3.OperationalError("lost"))
+
+    with pytest.raises(Unavailable, match="retry$"):
+        store.write_many([(_submit("Door"), None), (lost, None), (_submit("PU"), None)])
+    again = FleetStore(store.url)
+    again.open()
+    assert again.fleet.seq == seq and again.fleet.tasks == {}
+    again.close()
+    store.close()

@@ -45,7 +45,7 @@ def take(fleet: Fleet) -> dict[str, Any]:
 
 def restore(fleet: Fleet, data: dict[str, Any]) -> None:
     """Give ``fleet`` (new, holding nothing) the state ``data`` (:func:`take`'s)."""
-    if data.get("version") != VERSION:
+    if data.get("version") not in (1, VERSION):  # (1: before sent_at, taken as 0)
         raise ValueError(f"a snapshot of version {data.get('version')!r}, not {VERSION}")
     fleet.seq, fleet.last_number = int(data["seq"]), int(data["last_number"])
     if data["planner"] is not None and data["planner"] != fleet.planner_name:
@@ -55,7 +55,7 @@ def restore(fleet: Fleet, data: dict[str, Any]) -> None:
         fleet.robots[r["name"]] = RobotState(
             r["name"], dict(r["capabilities"]), r["status"], r["battery"], r["location"],
             r["last_report"], r["task"], r["bound_for"], r["arrives"], r["vda"],
-            None if r["actions"] is None else tuple(r["actions"]), sent_at=r["sent_at"])
+            None if r["actions"] is None else tuple(r["actions"]), sent_at=r.get("sent_at", 0.0))
     for t in data["tasks"]:
         task = TaskState(**{**t, "query": Query.parse(t["query"])})
         fleet.tasks[task.id] = task

@@ -147,7 +147,7 @@ class FleetStore:
         self._closing.set()
         self._runner.close()
         try:
-            if self._fleet is not None:
+            if self._fleet is not None or self._reading_back:
                 self.flush_heartbeats()
             self.flush_token_uses()
         except InputError as exc:  # the database gone: what was pending cannot be kept
@@ -201,7 +201,8 @@ class FleetStore:
                         try:
                             result, events = command(fleet, self.clock())
                         except Exception as exc:
-                            if fleet.applied != before or len(writes) == 1:
+                            if fleet.applied != before or len(writes) == 1 \
+                                    or _database_failed(exc):  # (its transaction too)
                                 raise
                             outcomes.append(exc)  # refused, and nothing changed
                             continue
@@ -212,13 +213,19 @@ class FleetStore:
                     fleet.seq = self.log.append(conn, new, fleet.seq)
                     if beats:
                         self.heartbeats.write(conn, beats)
+                if beats:
+                    self.heartbeats.written(beats)
             except BaseException as exc:
                 changed = fleet.applied != applied
                 if changed and _database_failed(exc):  # (a full disk, a lost server, ...)
                     self._read_back_apart()
                     raise
                 if changed:  # changed in memory, not committed
-                    self._rebuild()
+                    try:
+                        self._rebuild()
+                    except Exception:  # (the database gone too): apart, then
+                        self._read_back_apart()
+                        raise
                 if changed and len(writes) > 1 and isinstance(exc, Exception):
                     return [_outcome_of(self.write, *one) for one in writes]
                 raise
@@ -549,7 +556,8 @@ class FleetStore:
         committed: it is read back in a thread of its own (a long log takes seconds),
         and meanwhile every call that needs it is refused at once (503, retry) while the
         event loop, ``/health`` and the event streams run on."""
-        self._fleet, self._reading_back = None, True
+        self._reading_back = True  # (first: a reader that sees no fleet sees why)
+        self._fleet = None
 
         def read_back() -> None:
             wait = 0.05

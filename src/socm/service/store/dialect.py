@@ -345,13 +345,14 @@ class SQLite(Dialect):
         if path in ("", ":memory:") or path.startswith("file:"):
             return True  # (a connection of its own would be another database)
         with self._counter_lock:
-            if self._counter is None:
-                self._counter = sqlite3.connect(path, timeout=30, isolation_level=None,
-                                                check_same_thread=False)
             try:
+                if self._counter is None:
+                    self._counter = sqlite3.connect(path, timeout=30, isolation_level=None,
+                                                    check_same_thread=False)
                 last = self._counter.execute("SELECT max(seq) FROM events").fetchone()[0]
             except sqlite3.Error:  # (gone, or not yet made): the pooled path says
-                self._counter.close()
+                if self._counter is not None:
+                    self._counter.close()
                 self._counter = None
                 return True
         return last is not None and last > seq

@@ -53,11 +53,15 @@ class Heartbeats:
         self.pending[name] = self.of(robot)
 
     def write(self, conn: sa.Connection, beats: dict[str, Beat]) -> None:
-        """Write ``beats`` (robot -> heartbeat), a row per robot, in one statement; a
-        pending heartbeat no newer than one written is written no more (it would put
-        back an older battery and location)."""
+        """Write ``beats`` (robot -> heartbeat), a row per robot, in one statement of
+        the transaction ``conn``; :meth:`written` once it is committed."""
         conn.execute(self._upsert, [{"robot": r, "last_report": t, "battery": b,
                                      "location": at} for r, (t, b, at) in beats.items()])
+
+    def written(self, beats: dict[str, Beat]) -> None:
+        """``beats`` are committed: a pending heartbeat no newer than one written is
+        written no more (it would put back an older battery and location). (Not
+        before the commit: one that fails leaves them pending.)"""
         self._stored.update(beats)
         for robot, beat in beats.items():
             if robot in self.pending and self.pending[robot][0] <= beat[0]:
@@ -77,6 +81,7 @@ class Heartbeats:
         try:
             with transaction() as conn:
                 self.write(conn, beats)
+            self.written(beats)
         except BaseException:
             for robot, beat in beats.items():
                 if robot not in self.pending or self.pending[robot][0] < beat[0]:
