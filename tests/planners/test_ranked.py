@@ -75,3 +75,42 @@ def test_a_freed_robot_looks_only_at_the_kinds_it_could_serve(paper):
         assert door.assigned_to == ["land"]
         fleet.complete(door.id, 4.0)  # the land robot is free again: nothing it can do
     assert len(looked) <= 4
+
+
+@pytest.mark.parametrize("policy", ["refuse", "coalition", "allocate"])
+def test_a_task_waiting_for_a_busy_robot_goes_when_it_is_freed(paper, policy):
+    fleet = Fleet(paper, heartbeat_timeout=1e9)
+    fleet.register_robot("A", ["Camera", "Arm", "Mobile", "Land", "Ultrasonic"], now=0.0)
+    fleet.register_robot("B", ["Fast"], now=0.0)
+    first, _ = fleet.submit({"requires": ["Arm"]}, 1.0, policy=policy)
+    waiting, _ = fleet.submit({"requires": ["Arm", "Camera"]}, 2.0, policy=policy)
+    assert (first.assigned_to, waiting.status) == (["A"], "queued")
+    fleet.complete(first.id, 3.0)
+    assert (waiting.status, waiting.assigned_to) == ("dispatched", ["A"])
+
+
+def test_a_freed_robot_that_cannot_do_a_task_alone_skips_tasks_that_need_one(paper):
+    """500 kinds of task (distinct weights) that only a robot alone may do (``refuse``),
+    and only an offline one can: a robot that covers part of them, freed, looks at
+    none of them."""
+    fleet = Fleet(paper, heartbeat_timeout=1e9)
+    fleet.register_robot("amphibian", ["Arm", "Aquatic"], now=0.0, status="offline")
+    fleet.register_robot("land", ["Camera", "Arm", "Mobile", "Land"], now=0.0)
+    with fleet.deferred():
+        for i in range(500):
+            fleet.submit({"requires": {"Arm": 0.5 + i / 2000, "Aquatic": 1.0}}, 1.0,
+                         policy="refuse")
+    fleet.decide(2.0)
+    door, _ = fleet.submit({"requires": ["Camera"]}, 3.0)
+    assert door.assigned_to == ["land"]
+    looked = []
+    view_task = LiveView.task
+
+    def counting(self, task_id):
+        looked.append(task_id)
+        return view_task(self, task_id)
+
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr("socm.fleet.dispatch.LiveView.task", counting)
+        fleet.complete(door.id, 4.0)  # land is free: it cannot do any of the 500 alone
+    assert looked == [] and sum(t.status == "queued" for t in fleet.tasks.values()) == 500

@@ -78,7 +78,7 @@ class RankedPlanner:
         newly = free - self._free
         candidates = [key for key, kind in self._kinds.items()
                       if key in touched or kind.asked.unconditional(key[1])
-                      or not newly.isdisjoint(kind.asked.useful)]
+                      or not newly.isdisjoint(kind.asked.useful_for(key[1]))]
         actions = self._decide(view, candidates, free) if free else []
         self._free = free
         return Plan(actions)
@@ -188,6 +188,8 @@ class _Asked:
     weights: np.ndarray
     capable: np.ndarray
     useful: frozenset[str]  # robots that could take part (cover or fill any of it)
+    covering: frozenset[str]  # robots that cover any of it
+    whole_alone: frozenset[str]  # robots that can do it alone
 
     @classmethod
     def of(cls, view: FleetView, a: Allocation, may: np.ndarray, caps: np.ndarray
@@ -206,7 +208,17 @@ class _Asked:
         best_lacks = split_coverage(need, view.capabilities(order[0]))[1] if order else []
         useful = frozenset(n for n, c, f in zip(order, cover, fills, strict=True)
                            if c > 0 or f)
-        return cls(a, order, cover, able, best_lacks, weights, capable, useful)
+        return cls(a, order, cover, able, best_lacks, weights, capable, useful,
+                   frozenset(n for n, c in zip(order, cover, strict=True) if c > 0),
+                   frozenset(n for n, ok in zip(order, able, strict=True) if ok))
+
+    def useful_for(self, policy: str) -> frozenset[str]:
+        """The robots whose being free may let a task of ``policy`` go (what
+        :meth:`decide` would send): one that can do it alone for ``refuse``, one that
+        covers any of it for ``allocate``, any that could take part in a team."""
+        if policy == "refuse":
+            return self.whole_alone
+        return self.useful if policy == "coalition" else self.covering
 
     @cached_property
     def whole(self) -> bool:
