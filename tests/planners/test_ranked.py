@@ -4,6 +4,8 @@ at what changed, not at what waits."""
 
 from __future__ import annotations
 
+import contextlib
+
 import pytest
 from fleet_commands import COMMAND, ROBOTS, run
 from hypothesis import HealthCheck, given, settings
@@ -30,6 +32,21 @@ def fleets(paper, robots: list[list[str]]) -> list[Fleet]:
             fleet.register_robot(f"R{i}", caps, now=0.0)
         out.append(fleet)
     return out
+
+
+@contextlib.contextmanager
+def looking():
+    """The ids of the tasks a decision looks at (``LiveView.task``), while inside."""
+    looked: list[str] = []
+    view_task = LiveView.task
+
+    def counting(self, task_id):
+        looked.append(task_id)
+        return view_task(self, task_id)
+
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr("socm.fleet.dispatch.LiveView.task", counting)
+        yield looked
 
 
 def said(events) -> list[tuple]:
@@ -62,15 +79,7 @@ def test_a_freed_robot_looks_only_at_the_kinds_it_could_serve(paper):
         fleet.register_robot("land", ["Camera", "Arm", "Mobile", "Land"], now=1.0)
     fleet.decide(2.0)  # (the first decision reads the whole queue, once)
     assert sum(t.status == "queued" for t in fleet.tasks.values()) == 10_000
-    looked = []
-    view_task = LiveView.task
-
-    def counting(self, task_id):
-        looked.append(task_id)
-        return view_task(self, task_id)
-
-    with pytest.MonkeyPatch.context() as patch:
-        patch.setattr("socm.fleet.dispatch.LiveView.task", counting)
+    with looking() as looked:
         door, _ = fleet.submit({"requires": ["Arm"]}, 3.0)
         assert door.assigned_to == ["land"]
         fleet.complete(door.id, 4.0)  # the land robot is free again: nothing it can do
@@ -103,14 +112,6 @@ def test_a_freed_robot_that_cannot_do_a_task_alone_skips_tasks_that_need_one(pap
     fleet.decide(2.0)
     door, _ = fleet.submit({"requires": ["Camera"]}, 3.0)
     assert door.assigned_to == ["land"]
-    looked = []
-    view_task = LiveView.task
-
-    def counting(self, task_id):
-        looked.append(task_id)
-        return view_task(self, task_id)
-
-    with pytest.MonkeyPatch.context() as patch:
-        patch.setattr("socm.fleet.dispatch.LiveView.task", counting)
+    with looking() as looked:
         fleet.complete(door.id, 4.0)  # land is free: it cannot do any of the 500 alone
     assert looked == [] and sum(t.status == "queued" for t in fleet.tasks.values()) == 500
