@@ -194,7 +194,8 @@ def followers(url: str, token: str, n: int) -> None:
         async def one() -> None:
             reader, writer = await asyncio.open_connection(parts.hostname, parts.port)
             writer.write(f"GET /events?after=0 HTTP/1.1\r\nHost: {parts.netloc}\r\n"
-                         f"Authorization: Bearer {token}\r\n\r\n".encode())
+                         f"Authorization: Bearer {token}\r\nAccept: text/event-stream"
+                         "\r\n\r\n".encode())
             while await reader.read(65536):
                 pass
         await asyncio.gather(*(one() for _ in range(n)))

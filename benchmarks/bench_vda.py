@@ -232,7 +232,7 @@ async def subscribe(broker, interface: str, observer: Observer, ready: asyncio.E
 async def stream_events(url: str, token: str, observer: Observer, ready: asyncio.Event) -> None:
     # the whole log: the setup's events come first, and are of no counted task
     async with httpx.AsyncClient(base_url=url, timeout=None, headers={
-            "Authorization": f"Bearer {token}"}) as http, \
+            "Authorization": f"Bearer {token}", "Accept": "text/event-stream"}) as http, \
             http.stream("GET", "/events", params={"after": 0}) as response:
         ready.set()
         data = None

@@ -198,7 +198,8 @@ class FleetClient:
         try:
             timeout = httpx.Timeout(self._http.timeout.connect, read=FOLLOW_SILENCE) \
                 if follow else self._http.timeout
-            with self._http.stream("GET", "/events", params=params, timeout=timeout) as resp:
+            with self._http.stream("GET", "/events", params=params, timeout=timeout,
+                                   headers={"Accept": "text/event-stream"}) as resp:
                 if not resp.headers.get("content-type", "").startswith("text/event-stream"):
                     resp.read()
                     _answered(resp)

@@ -93,6 +93,9 @@ def test_open_streams_are_capped_per_token_and_in_all_sse_and_websocket_alike(sm
     def follow(who: str):
         return small.http.websocket_connect("/events", headers=small.auth(who))
 
+    def sse(who: str) -> dict:
+        return {**small.auth(who), "Accept": "text/event-stream"}
+
     with follow("admin") as a1, follow("admin") as a2:
         for ws in (a1, a2):
             assert ws.receive_json()["seq"] == 1
@@ -100,25 +103,27 @@ def test_open_streams_are_capped_per_token_and_in_all_sse_and_websocket_alike(sm
             body, code = closed_with(a3)
         assert (code, body["code"], body["loc"]) == (4429, "too_many_requests",
                                                      ["authorization"])
-        r = small.http.get("/events?follow=false", headers=small.auth("admin"))
+        r = small.http.get("/events?follow=false", headers=sse("admin"))
         assert r.status_code == 429 and r.json()["code"] == "too_many_requests"
         assert set(r.json()) == {"code", "loc", "message"}
         with follow("viewer") as v1:  # another token: room, up to the bound in all
             assert v1.receive_json()["seq"] == 1
-            r = small.http.get("/events?follow=false", headers=small.auth("operator"))
+            r = small.http.get("/events?follow=false", headers=sse("operator"))
             assert r.status_code == 429 and r.json()["loc"] == ["events"]
+            # (a JSON page is no stream: it takes no place)
+            assert small.http.get("/events", headers=small.auth("operator")).status_code == 200
             with small.http.websocket_connect("/events") as late:  # by message, too
                 late.send_json({"token": small.tokens["operator"]})
                 assert closed_with(late) == (r.json(), 4429)
         # one left: its place is free at once (the socket is read, not only written)
-        r = small.http.get("/events?follow=false", headers=small.auth("operator"))
+        r = small.http.get("/events?follow=false", headers=sse("operator"))
         assert r.status_code == 200 and "event: model_changed" in r.text
     streams = small.app.state.streams
     assert (streams.open, streams.unauthenticated) == (0, 0)
     # an SSE stream that ended (follow=false) holds no place either
     for _ in range(5):
         assert small.http.get("/events?follow=false",
-                              headers=small.auth("admin")).status_code == 200
+                              headers=sse("admin")).status_code == 200
 
 
 def test_a_stopping_service_closes_its_sockets_going_away(small):
@@ -205,7 +210,8 @@ def test_sse_streams_are_capped_and_a_closed_one_frees_its_place(paper_file, tmp
 
             async def follow(token: str) -> httpx.Response:
                 r = await http.send(http.build_request(
-                    "GET", "/events", headers={"Authorization": f"Bearer {token}"}),
+                    "GET", "/events", headers={"Authorization": f"Bearer {token}",
+                                               "Accept": "text/event-stream"}),
                     stream=True)
                 if r.status_code == 200:
                     reading.append(r.aiter_lines())
@@ -259,7 +265,8 @@ def test_sigterm_with_open_followers_stops_at_once_cleanly_and_checkpointed(
         assert '"seq":1' in await asyncio.wait_for(ws.recv(), 5)
         async with httpx.AsyncClient(base_url=server.url, timeout=10) as http:
             sse = await http.send(http.build_request(
-                "GET", "/events", headers={"Authorization": f"Bearer {server.token}"}),
+                "GET", "/events", headers={"Authorization": f"Bearer {server.token}",
+                                           "Accept": "text/event-stream"}),
                 stream=True)
             lines = sse.aiter_lines()
             assert (await anext(lines)).startswith("id: 1")

@@ -439,17 +439,27 @@ def test_bodies_past_the_bound_are_refused_with_413(service):
 def test_the_event_stream_resumes_after_the_last_seq_seen(service):
     service.online()
     service.call("POST", "/tasks", json={"task": "Door"})
-    text = service.call("GET", "/events", params={"follow": "false"}).text
-    messages = [m for m in text.split("\n\n") if m]
+    sse = {"Accept": "text/event-stream"}
+    streamed = service.call("GET", "/events", params={"follow": "false"}, headers=sse)
+    messages = [m for m in streamed.text.split("\n\n") if m]
     seqs = [int(m.split("\n")[0].removeprefix("id: ")) for m in messages]
     assert seqs == sorted(set(seqs)) and len(seqs) == len(service.store.events_after(0))
     last = json.loads(messages[-1].split("data: ")[1])
     assert last["type"] == "task_dispatched" and last["seq"] == seqs[-1]
+    # without asking for a stream (a plain curl): a JSON page, and the answer ends
+    page = service.call("GET", "/events", params={"limit": 2})
+    assert page.headers["content-type"] == "application/json"
+    assert [e["seq"] for e in page.json()] == seqs[:2] == [1, 2]
+    assert page.headers["X-Socm-Seq"] == "2"  # (the next page: after=2)
+    rest = service.call("GET", "/events", params={"after": 2, "limit": 1000}).json()
+    assert [e["seq"] for e in rest] == seqs[2:] and rest[-1] == last
     service.call("POST", "/tasks/task-1/cancel")
     resumed = service.call("GET", "/events", params={"follow": "false"},
-                           headers={"Last-Event-ID": str(seqs[-1])})
+                           headers={**sse, "Last-Event-ID": str(seqs[-1])})
     assert [json.loads(m.split("data: ")[1])["type"]
             for m in resumed.text.split("\n\n") if m] == ["task_canceled"]
+    assert [e["type"] for e in service.call("GET", "/events", params={
+        "after": seqs[-1]}).json()] == ["task_canceled"]
 
 
 def test_what_a_dashboard_reads_who_the_map_and_one_task_s_history(service):
@@ -472,8 +482,7 @@ def test_what_a_dashboard_reads_who_the_map_and_one_task_s_history(service):
     last = service.store.events_after(0)[-1]["seq"]
     assert robots.headers["X-Socm-Seq"] == str(last)
     assert service.call("GET", "/tasks").headers["X-Socm-Seq"] == str(last)
-    text = service.call("GET", "/events", params={"task": "task-1", "follow": "false"}).text
-    history = [json.loads(m.split("data: ")[1]) for m in text.split("\n\n") if m]
+    history = service.call("GET", "/events", params={"task": "task-1"}).json()
     assert [e["type"] for e in history] == ["task_submitted", "task_dispatched"]
     assert {e["task"] for e in history} == {"task-1"}
     units = service.call("GET", "/model").json()["units"]

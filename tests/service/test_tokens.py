@@ -273,7 +273,8 @@ def test_open_event_streams_of_a_revoked_token_end_within_a_second(served):
                 break
         assert message["code"] == "unauthorized" and time.monotonic() - start < BOUND + 1
     token = served.store.create_token("viewer", name="reader")
-    with served.http.stream("GET", "/events", headers={"Authorization": f"Bearer {token}"}
+    with served.http.stream("GET", "/events", headers={"Authorization": f"Bearer {token}",
+                                                       "Accept": "text/event-stream"}
                             ) as sse:
         lines = sse.iter_lines()
         assert next(lines).startswith("id: ")

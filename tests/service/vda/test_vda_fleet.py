@@ -5,7 +5,6 @@ submitted over HTTP and finished by the vehicles' own action states."""
 from __future__ import annotations
 
 import contextlib
-import json
 import time
 from urllib.parse import quote
 
@@ -190,12 +189,10 @@ def test_a_broker_restarted_mid_run_loses_nothing_and_work_goes_on(
 
 
 def _events(http):
-    """The whole event log, as the SSE stream gives it."""
+    """The whole event log, a JSON page at a time."""
     out, after = [], 0
     while True:
-        with http.stream("GET", f"/events?after={after}&follow=false") as r:
-            batch = [json.loads(line[6:]) for line in r.iter_lines()
-                     if line.startswith("data: ")]
+        batch = http.get(f"/events?after={after}&limit=1000").json()
         if not batch:
             return out
         out += batch

@@ -523,11 +523,9 @@ async function showDetail(id) {
   if (!task) { box.textContent = ""; return; }
   let history = [];
   try {  // this task's events, from the log
-    const response = await fetch(`/events?task=${encodeURIComponent(id)}&follow=false`,
+    const response = await fetch(`/events?task=${encodeURIComponent(id)}&limit=1000`,
                                  { headers: { Authorization: `Bearer ${state.token}` } });
-    const text = await response.text();
-    history = text.split("\n").filter((l) => l.startsWith("data: "))
-      .map((l) => JSON.parse(l.slice(6)));
+    if (response.ok) history = await response.json();  // a JSON page of its events
   } catch (error) { /* shown without its history */ }
   if (asked !== detailRequest) return;  // a later request answers instead
   const heading = document.createElement("h3");

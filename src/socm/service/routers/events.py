@@ -3,6 +3,9 @@
 Each event has a strictly increasing ``seq``; reconnecting with the last one
 seen (``?after=SEQ``, or SSE's ``Last-Event-ID``) misses nothing, across
 restarts of the service. ``follow=false`` ends the stream at the newest event.
+A client that does not ask for an event stream (``Accept: text/event-stream``,
+as EventSource does) gets a JSON page of events instead, ``limit`` at a time
+after ``after``, and the answer ends: a plain ``curl`` does not hang.
 
 The streams are bounded (:mod:`socm.service.streams`): a WebSocket presents its
 token within a few seconds, and past the number of open streams a token, or the
@@ -29,8 +32,8 @@ from starlette.types import Receive, Scope, Send
 
 from ...core.errors import InputError
 from ...core.names import clean_name
-from ..deps import Caller, Store
-from ..schemas import ErrorOut
+from ..deps import Caller, Store, respond
+from ..schemas import ErrorOut, EventOut
 from ..store import FleetStore
 from ..store.follow import GATHER
 from ..store.follow import follow as follow_log
@@ -46,10 +49,17 @@ CLOSE_CODES = {"unauthorized": 4401, "forbidden": 4403, "too_slow": 4410,
 TIMED_OUT, GOING_AWAY = 4408, 1001
 
 
-@router.get("/events", response_class=StreamingResponse,
+#: Events a JSON page holds, at most (``limit``).
+MAX_PAGE = 1000
+
+
+@router.get("/events", response_model=list[EventOut],
             responses={200: {"content": {"text/event-stream": {}},
-                             "description": "one SSE message per event: id = seq, "
-                                            "event = type, data = the event as JSON"},
+                             "description": "with ``Accept: text/event-stream``: one SSE "
+                                            "message per event (id = seq, event = type, "
+                                            "data = the event as JSON), followed unless "
+                                            "``follow=false``; else a JSON page of events "
+                                            "(``limit`` after ``after``)"},
                        429: {"model": ErrorOut,
                              "description": "too many event streams open: this token's, "
                                             "or this service process's"}})
@@ -60,11 +70,19 @@ async def stream_events(request: Request, store: Store, who: Caller, after: Seq 
                         last_event_id: Annotated[str | None, Header(
                             max_length=18, description="the last seq seen (SSE reconnection); "
                                                        "a value that is not one is ignored")
-                        ] = None):
+                        ] = None,
+                        limit: Annotated[int, Query(
+                            ge=1, le=MAX_PAGE, description="a JSON page's events, at most")
+                        ] = 100):
+    """The event log after ``after``: as server-sent events for a client that asks for
+    them (``Accept: text/event-stream``), else as a JSON page."""
     if last_event_id is not None and last_event_id.isascii() and last_event_id.isdigit():
         after = max(after, int(last_event_id))
     if task is not None:  # (the name rule, as for a task id in a path)
         task = clean_name(task, "a task id", ("query", "task"))
+    if "text/event-stream" not in request.headers.get("accept", ""):
+        page = await store.run(store.events_after, after, limit, task)
+        return respond(page, seq=page[-1]["seq"] if page else after)
     stopping = request.app.state.stopping
 
     # (the caller's token is known by now: a missing or unknown one answered 401)
