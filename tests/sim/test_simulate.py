@@ -502,5 +502,6 @@ def test_socm_simulate_bench_writes_its_tables_and_plots(capsys, tmp_path):
     assert {row["allocator"] for row in result["scale"]["runs"]} == {"socm", "greedy"}
     text = (out_dir / "simulate.md").read_text()
     assert "| 8/3/3 | `milp` | 0.0% | 0.0% | 3 of 3 (proven optimal: 3 of 3)" in text
+    assert "**3 instances per size are too few to rank the allocators**" in text
     code, out, err = run(capsys, "simulate", "bench", "--fail", "robot_0@1")
     assert code == 2 and out == "" and "--fail" in error_line(err)

@@ -127,8 +127,13 @@ def mission_row(mission: Mission, name: str, seed: int, time_limit: float,
 
 def simulate_markdown(result: dict) -> str:
     """``simulate.md``: the three tables."""
-    lines = ["# socm simulate bench", "", f"Plan: {result['plan']} (seed {result['seed']}).",
-             "", "## Static instances: gap to the MILP optimum", "",
+    lines = ["# socm simulate bench", "", f"Plan: {result['plan']} (seed {result['seed']})."]
+    fewest = min((row["instances"] for row in result["static"]), default=FULL.instances)
+    if fewest < FULL.instances:
+        lines += ["", f"**{fewest} instances per size are too few to rank the allocators**: "
+                      "this run checks that the bench works; the full bench (without "
+                      f"`--quick`) runs {FULL.instances} a size."]
+    lines += ["", "## Static instances: gap to the MILP optimum", "",
              "Gap = makespan / MILP makespan - 1, over seeded instances of the Sadcher "
              "benchmark's kind.", "",
              "| tasks/robots/skills | allocator | gap mean | gap max | at the optimum | "
