@@ -110,6 +110,9 @@ def create_app(store: FleetStore, sweep_every: float | None = None,
                 store.close()
 
     app = FastAPI(title="socm fleet service", version=__version__, lifespan=lifespan,
+                  # operation ids as the functions are named (submit_task, not
+                  # submit_task_tasks_post): what a generated client's methods are called
+                  generate_unique_id_function=lambda route: route.name,
                   docs_url=None, redoc_url=None,  # (FastAPI's load scripts from a CDN)
                   dependencies=[Depends(_known_query)],
                   description="Task allocation for a live fleet of heterogeneous robots "

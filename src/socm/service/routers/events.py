@@ -63,7 +63,7 @@ MAX_PAGE = 1000
                        429: {"model": ErrorOut,
                              "description": "too many event streams open: this token's, "
                                             "or this service process's"}})
-async def stream_events(request: Request, store: Store, who: Caller, after: Seq = 0,
+async def read_events(request: Request, store: Store, who: Caller, after: Seq = 0,
                         follow: bool = True,
                         task: Annotated[str | None, Query(
                             max_length=40, description="only this task's events")] = None,
