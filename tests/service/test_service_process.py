@@ -188,8 +188,14 @@ def test_the_fleet_commands_over_a_running_service(tmp_path, paper_file, monkeyp
                               "--name", "ops")
         assert code == 0 and out.strip().splitlines()[-1].startswith("socm_")
         operator = out.strip().splitlines()[-1]
-        for name in PAPER_ROBOTS:
+        for name in PAPER_ROBOTS[:2]:
             assert run(capsys, "robot", "report", name, "--status", "idle")[0] == 0
+        code, out, _ = run(capsys, "robot", "report", "Robot #3", "--status", "idle",
+                           "--battery", "0.5")
+        rows = [line for line in out.splitlines() if "Robot #3" in line]
+        assert code == 0 and len(rows) == 1 and "idle" in rows[0] and "50%" in rows[0]
+        code, out, _ = run(capsys, "robot", "show", "Robot #3", "--json")
+        assert code == 0 and json.loads(out)["battery"] == 0.5
         code, out, _ = run(capsys, "task", "submit", "Door", "--token", operator)
         *lines, rid = out.splitlines()
         assert (code, lines) == (0, ["task-1: dispatched, Robot #2 (coverage 0.71)",

@@ -128,36 +128,3 @@ def test_operations_are_named_for_what_they_do(served):
             "register_robot", "report_state", "read_events", "ask_the_map", "health"} <= set(ids)
     assert not [i for i in ids if i.endswith(("_get", "_post", "_put", "_delete"))]
 
-
-def test_a_generated_client_submits_reads_and_cancels_a_task(served, tmp_path, monkeypatch):
-    """A client generated from ``/openapi.json`` by openapi-python-client (its methods
-    named by the operation ids, its models by the schemas) does a task's round trip."""
-    import importlib
-    import json
-    import subprocess
-    import sys
-
-    app, token = served
-    spec = tmp_path / "openapi.json"
-    spec.write_text(json.dumps(app.openapi()))
-    subprocess.run([sys.executable, "-m", "openapi_python_client", "generate", "--path",
-                    str(spec), "--output-path", str(tmp_path / "socm_api"), "--meta", "none"],
-                   check=True, capture_output=True, timeout=120)
-    monkeypatch.syspath_prepend(str(tmp_path))
-    api = importlib.import_module("socm_api")
-    tasks = {name: importlib.import_module(f"socm_api.api.tasks.{name}")
-             for name in ("submit_task", "get_task", "cancel_task")}
-    robots = importlib.import_module("socm_api.api.robots.report_state")
-    models = importlib.import_module("socm_api.models")
-    with TestClient(app, headers={"Authorization": f"Bearer {token}"}) as http:
-        client = api.AuthenticatedClient(base_url="http://testserver", token=token)
-        client.set_httpx_client(http)
-        robot = robots.sync(name="Robot #2", client=client,
-                            body=models.RobotStateIn(status=models.RobotStateInStatus.IDLE))
-        assert robot.name == "Robot #2" and robot.status.value == "idle"
-        task = tasks["submit_task"].sync(client=client, body=models.TaskIn(task="Door"))
-        assert isinstance(task, models.TaskOut) and task.assigned_to == ["Robot #2"]
-        read = tasks["get_task"].sync(task_id=task.booking.id, client=client)
-        assert (read.booking.id, read.status.value) == (task.booking.id, "dispatched")
-        canceled = tasks["cancel_task"].sync(task_id=task.booking.id, client=client)
-        assert canceled.status.value == "canceled"

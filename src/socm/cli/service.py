@@ -349,10 +349,15 @@ def robot_list_cmd(url: UrlOpt = DEFAULT_URL, token: TokenOpt = None,
     """The fleet's robots."""
     with _client(url, token) as client:
         robots = client.list_robots()
-    if json:
-        print_json(robots)
+    _print_robots(robots, json, f"{len(robots)} robot(s)")
+
+
+def _print_robots(robots: list[dict], as_json: bool, title: str | None = None) -> None:
+    """Robots as a table (as JSON with ``as_json``: one robot as an object)."""
+    if as_json:
+        print_json(robots if title is not None else robots[0])
         return
-    table = Table(title=f"{len(robots)} robot(s)")
+    table = Table(title=title)
     for column in ("name", "status", "task", "battery", "capabilities"):
         table.add_column(column)
     for r in robots:
@@ -364,10 +369,11 @@ def robot_list_cmd(url: UrlOpt = DEFAULT_URL, token: TokenOpt = None,
 
 
 @robot_app.command("show")
-def robot_show_cmd(name: str, url: UrlOpt = DEFAULT_URL, token: TokenOpt = None) -> None:
-    """One robot, as JSON."""
+def robot_show_cmd(name: str, url: UrlOpt = DEFAULT_URL, token: TokenOpt = None,
+                   json: JsonOpt = False) -> None:
+    """One robot."""
     with _client(url, token) as client:
-        print_json(client.get_robot(name))
+        _print_robots([client.get_robot(name)], json)
 
 
 @robot_app.command("report")
@@ -375,12 +381,12 @@ def robot_report_cmd(
     name: str,
     status: Annotated[RobotStatus, typer.Option(help="The robot's status now.")],
     battery: Annotated[float | None, typer.Option(callback=share, help="In [0, 1].")] = None,
-    url: UrlOpt = DEFAULT_URL, token: TokenOpt = None,
+    url: UrlOpt = DEFAULT_URL, token: TokenOpt = None, json: JsonOpt = False,
 ) -> None:
     """Report a robot's state (what the robot itself sends, at least every heartbeat
-    timeout); prints the robot as JSON."""
+    timeout); prints the robot."""
     with _client(url, token) as client:
-        print_json(client.report_state(name, status.value, battery=battery))
+        _print_robots([client.report_state(name, status.value, battery=battery)], json)
 
 
 @app.command("events")
