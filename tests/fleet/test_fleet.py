@@ -487,3 +487,22 @@ def test_a_robot_that_rejects_its_task_is_not_given_it_again(paper):
     with pytest.raises(FleetError):
         fleet.reject(door.id, "Robot #2", now=3.0, reason="again")
     assert replayed(paper, fleet_events(fleet, paper)).robots.keys() == fleet.robots.keys()
+
+
+def test_what_an_operator_reads_of_a_robot(paper):
+    """``RobotState.state``: working while it holds a task, stale while silent (and once
+    taken offline for it), offline and error as reported, never offline and stale."""
+    fleet, _ = online(paper)
+    door, _ = fleet.submit("Door", now=1.0)
+    timeout = fleet.heartbeat_timeout
+    states = {n: r.state(1.0, timeout) for n, r in fleet.robots.items()}
+    assert states == {"Robot #1": "idle", "Robot #2": "working", "Robot #3": "idle"}
+    fleet.report("Robot #3", 2.0, status="error")
+    assert fleet.robots["Robot #3"].state(2.0, timeout) == "error"
+    late = 1.0 + timeout + 1
+    assert fleet.robots["Robot #1"].state(late, timeout) == "stale"  # silent, not swept
+    fleet.sweep(late)  # taken offline for its silence: it reads stale still
+    assert (fleet.robots["Robot #1"].status, fleet.robots["Robot #1"].state(late, timeout)) \
+        == ("offline", "stale")
+    fleet.report("Robot #1", late, status="offline")  # it says so itself: offline
+    assert fleet.robots["Robot #1"].state(late + timeout + 5, timeout) == "offline"

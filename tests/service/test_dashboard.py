@@ -152,6 +152,7 @@ def test_door_submitted_from_the_page_shows_dispatched_to_robot_2_within_1_s(tab
     page.wait_for_selector("#task-detail li >> nth=1")
     history = page.locator("#task-detail li").all_inner_texts()
     assert "submitted" in history[0] and "dispatched (Robot #2)" in history[1]
+    assert page.inner_text("#robots tr[data-robot='Robot #2'] td:nth-child(2)") == "working"
     assert tab.errors == []
 
 

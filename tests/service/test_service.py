@@ -255,6 +255,14 @@ def test_queries_policies_and_the_task_list(service):
     assert made[3]["status"] == "failed" and made[3]["missing"]
     listed = service.call("GET", "/tasks", params={"status": ["failed"]}).json()
     assert [t["booking"]["id"] for t in listed] == [made[3]["booking"]["id"]]
+    ids = {t["booking"]["id"]: t["status"] for t in service.call("GET", "/tasks").json()}
+    for group, keep in (("open", ("queued", "dispatched", "underway")),
+                        ("done", ("completed", "failed", "canceled"))):
+        grouped = service.call("GET", "/tasks", params={"status": group}).json()
+        assert [t["booking"]["id"] for t in grouped] == [i for i, st in ids.items()
+                                                         if st in keep]
+    assert len(service.call("GET", "/tasks", params={"status": ["open", "failed"]}).json()) \
+        == len(ids)
     page = service.call("GET", "/tasks", params={"limit": 2, "after": "task-1"}).json()
     assert [t["booking"]["id"] for t in page] == ["task-2", "task-3"]
 
@@ -285,7 +293,16 @@ def test_a_silent_robot_goes_stale_on_the_sweep(tmp_path, model_files):
                                                           ("robot_reported", "Robot #2")]
         r2 = svc.call("GET", "/robots/Robot #2").json()
         assert r2["status"] == "offline" and r2["stale"]
+        assert r2["state"] == "stale"  # (taken offline for its silence: it reads so)
         assert svc.call("GET", "/tasks/task-1").json()["assigned_to"] == ["Robot #1"]
+        states = {r["name"]: r["state"] for r in svc.call("GET", "/robots").json()}
+        assert states == {"Robot #1": "working", "Robot #2": "stale", "Robot #3": "idle"}
+        svc.call("PUT", "/robots/Robot #3/state", "Robot #3", json={"status": "offline"})
+        svc.clock.advance(6)  # reported offline, then silent: offline, not also stale
+        robots = {r["name"]: r for r in svc.call("GET", "/robots").json()}
+        assert robots["Robot #3"]["stale"] and robots["Robot #3"]["state"] == "offline"
+        svc.call("PUT", "/robots/Robot #2/state", "Robot #2", json={"status": "offline"})
+        assert svc.call("GET", "/robots/Robot #2").json()["state"] == "offline"  # it says
     finally:
         svc.close()
 

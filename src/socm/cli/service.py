@@ -358,11 +358,10 @@ def _print_robots(robots: list[dict], as_json: bool, title: str | None = None) -
         print_json(robots if title is not None else robots[0])
         return
     table = Table(title=title)
-    for column in ("name", "status", "task", "battery", "capabilities"):
+    for column in ("name", "state", "task", "battery", "capabilities"):
         table.add_column(column)
     for r in robots:
-        status = r["status"] + (" (stale)" if r["stale"] else "")
-        table.add_row(r["name"], status, r["task_id"] or "-",
+        table.add_row(r["name"], r["state"], r["task_id"] or "-",
                       "-" if r["battery"] is None else f"{r['battery']:.0%}",
                       weights_text(r["capabilities"]))
     out.print(table)

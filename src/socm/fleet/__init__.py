@@ -21,6 +21,7 @@ from .state import (
     OPEN,
     ROBOT_STATUSES,
     TASK_STATUSES,
+    OperatorState,
     RobotState,
     RobotStatus,
     TaskState,
@@ -28,4 +29,5 @@ from .state import (
 )
 
 __all__ = ["OPEN", "ROBOT_STATUSES", "TASK_STATUSES", "Event", "EventType", "Fleet",
-           "FleetError", "RobotState", "RobotStatus", "TaskState", "TaskStatus"]
+           "FleetError", "OperatorState", "RobotState", "RobotStatus", "TaskState",
+           "TaskStatus"]

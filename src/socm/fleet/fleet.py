@@ -249,7 +249,7 @@ class Fleet:
         change: dict[str, Any] = {}
         if status is not None:
             check_choice("status", status, ROBOT_STATUSES)
-            if status != robot.status:
+            if status != robot.status or robot.silenced:  # (it speaks for itself again)
                 change["status"] = status
         if battery is not None and _battery_level(check_battery(battery)) != \
                 _battery_level(robot.battery):
@@ -547,6 +547,8 @@ class Fleet:
             for key in ("status", "battery", "location"):
                 if key in data:
                     setattr(robot, key, data[key])
+            if "status" in data:  # (the sweep's reason: taken offline for its silence)
+                robot.silenced = event.reason.startswith("stale")
             if "location" in data:  # where it says it is, wherever it was sent
                 robot.bound_for = None
             if "capabilities" in data:

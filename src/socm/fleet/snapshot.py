@@ -55,7 +55,8 @@ def restore(fleet: Fleet, data: dict[str, Any]) -> None:
         fleet.robots[r["name"]] = RobotState(
             r["name"], dict(r["capabilities"]), r["status"], r["battery"], r["location"],
             r["last_report"], r["task"], r["bound_for"], r["arrives"], r["vda"],
-            None if r["actions"] is None else tuple(r["actions"]), sent_at=r.get("sent_at", 0.0))
+            None if r["actions"] is None else tuple(r["actions"]), sent_at=r.get("sent_at", 0.0),
+            silenced=r.get("silenced", False))
     for t in data["tasks"]:
         task = TaskState(**{**t, "query": Query.parse(t["query"])})
         fleet.tasks[task.id] = task
@@ -77,7 +78,8 @@ def _robot(r: RobotState) -> dict[str, Any]:
     return {"name": r.name, "capabilities": dict(r.capabilities), "status": r.status,
             "battery": r.battery, "location": _copy(r.location),
             "last_report": r.last_report, "task": r.task, "bound_for": _copy(r.bound_for),
-            "arrives": r.arrives, "sent_at": r.sent_at, "vda": _copy(r.vda),
+            "arrives": r.arrives, "sent_at": r.sent_at, "silenced": r.silenced,
+            "vda": _copy(r.vda),
             "actions": None if r.actions is None else list(r.actions)}
 
 

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any, Literal, get_args
+from typing import Any, Literal, cast, get_args
 
 from pydantic import ValidationError
 
@@ -26,12 +26,15 @@ from ..core.query import Query
 from ..core.scenario import Action, VdaBinding
 from .events import ENDINGS, Event, EventType, Location
 
-__all__ = ["LOST", "OPEN", "ROBOT_STATUSES", "TASK_STATUSES", "RobotState", "RobotStatus",
-           "TaskState", "TaskStatus", "check_action", "check_actions", "check_battery",
-           "check_duration", "check_location", "check_vda"]
+__all__ = ["LOST", "OPEN", "ROBOT_STATUSES", "TASK_STATUSES", "OperatorState", "RobotState",
+           "RobotStatus", "TaskState", "TaskStatus", "check_action", "check_actions",
+           "check_battery", "check_duration", "check_location", "check_vda"]
 
 RobotStatus = Literal["idle", "working", "charging", "error", "offline"]
 TaskStatus = Literal["queued", "dispatched", "underway", "completed", "failed", "canceled"]
+#: What an operator reads of a robot (:meth:`RobotState.state`): its reported status,
+#: with ``working`` for one that holds a task and ``stale`` for one gone silent.
+OperatorState = Literal["idle", "working", "charging", "error", "offline", "stale"]
 ROBOT_STATUSES: tuple[RobotStatus, ...] = get_args(RobotStatus)
 TASK_STATUSES: tuple[TaskStatus, ...] = get_args(TaskStatus)
 #: Tasks not yet ended.
@@ -58,9 +61,26 @@ class RobotState:
     vda: dict[str, str] | None = None  # its VDA 5050 manufacturer and serialNumber
     actions: tuple[str, ...] | None = None  # the action types it can do (None: any)
     sent_at: float = 0.0  # when it was sent to bound_for (an older heartbeat keeps it)
+    silenced: bool = False  # taken offline for its silence (not reported offline)
 
     def stale(self, now: float, timeout: float) -> bool:
         return now - self.last_report > timeout
+
+    def state(self, now: float, timeout: float) -> OperatorState:
+        """What an operator reads: ``error`` and ``offline`` as reported (a robot said
+        to be offline is not also stale), ``stale`` while silent past ``timeout``
+        (and still, once the fleet took it offline for it), else ``working`` while it
+        holds a task (dispatched or underway), else its status."""
+        silent = self.stale(now, timeout)
+        if self.status == "offline" and self.silenced and silent:
+            return "stale"
+        if self.status in LOST:
+            return cast(OperatorState, self.status)
+        if silent:
+            return "stale"
+        if self.task is not None:
+            return "working"
+        return cast(OperatorState, self.status)
 
     def free(self, now: float, timeout: float) -> bool:
         """Idle, holding no task, and heard from lately: it can take a task."""

@@ -15,7 +15,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from ..core.allocation import POLICIES
 from ..core.query import Query
 from ..core.scenario import Action, VdaBinding
-from ..fleet import Event, RobotState, RobotStatus, TaskState, TaskStatus
+from ..fleet import Event, OperatorState, RobotState, RobotStatus, TaskState, TaskStatus
 from ..fleet.state import MAX_DURATION
 
 __all__ = ["ErrorOut", "EventOut", "FailIn", "ModelOut", "PlannerIn", "PlannerOut", "RobotIn",
@@ -106,7 +106,11 @@ class LocationOut(BaseModel):
 
 class RobotOut(BaseModel):
     name: str
-    status: RobotStatus
+    status: RobotStatus  # as it reported
+    state: OperatorState = Field(description="what an operator reads: offline and error "
+                                             "as reported, else stale when silent past the "
+                                             "heartbeat timeout, else working while it "
+                                             "holds a task, else its status")
     battery: float | None
     location: LocationOut | None
     capabilities: dict[str, float]
@@ -119,7 +123,8 @@ class RobotOut(BaseModel):
 
 def robot_out(robot: RobotState, now: float, timeout: float) -> dict:
     """A robot as the service answers it (:class:`RobotOut`)."""
-    return {"name": robot.name, "status": robot.status, "battery": robot.battery,
+    return {"name": robot.name, "status": robot.status,
+            "state": robot.state(now, timeout), "battery": robot.battery,
             "location": robot.location, "capabilities": dict(robot.capabilities),
             "task_id": robot.task, "unix_millis_time": _millis(robot.last_report),
             "stale": robot.stale(now, timeout), "vda": robot.vda,

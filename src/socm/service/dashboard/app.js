@@ -76,7 +76,8 @@ async function load() {
   await loadModel();
   showPlanner((await api("GET", "/planner")).data.planner);
   const robots = await api("GET", "/robots");
-  state.robots = new Map(robots.data.map((r) => [r.name, r]));
+  state.robots = new Map(robots.data.map((r) => [r.name, {
+    ...r, silenced: r.state === "stale" && r.status === "offline" }]));
   state.robotSeq = robots.seq;
   state.tasks = new Map();
   endedOrder.length = 0;
@@ -173,6 +174,7 @@ function apply(event) {
       if (robotsToo && r) {
         for (const key of ["status", "battery", "location"]) if (key in d) r[key] = d[key];
         if ("capabilities" in d) { r.capabilities = d.capabilities; state.dirty.model = true; }
+        if ("status" in d) r.silenced = event.reason.startsWith("stale");  // (the sweep's)
         if (event.reason.startsWith("stale")) r.stale = true;
         else { r.unix_millis_time = Math.max(r.unix_millis_time || 0, t); r.stale = false; }
         state.dirty.robots.add(event.robot);
@@ -256,7 +258,11 @@ async function refreshReports() {  // heartbeats that change nothing send no eve
     const robots = await api("GET", "/robots");
     for (const fresh of robots.data) {
       const r = state.robots.get(fresh.name);
-      if (r) { r.unix_millis_time = fresh.unix_millis_time; r.stale = fresh.stale; }
+      if (r) {
+        r.unix_millis_time = fresh.unix_millis_time;
+        r.stale = fresh.stale;
+        r.silenced = fresh.state === "stale" && fresh.status === "offline";
+      }
     }
     markAllRobots();
   } catch (error) { /* the stream says when the service is away */ }
@@ -400,10 +406,16 @@ function renderRobots(all) {
   drawSite();
 }
 
+function robotState(robot) {  // what an operator reads, as the service's RobotOut.state
+  if (robot.status === "offline" && robot.silenced && robot.stale) return "stale";
+  if (robot.status === "offline" || robot.status === "error") return robot.status;
+  if (robot.stale) return "stale";
+  return robot.task_id ? "working" : robot.status;
+}
+
 function fillRobot(row, robot) {
   row.className = `status-${robot.status}${robot.stale ? " stale" : ""}`;
-  row.cells[1].textContent = robot.stale && robot.status !== "offline"
-    ? `${robot.status} (stale)` : robot.status;
+  row.cells[1].textContent = robotState(robot);
   row.cells[2].textContent = robot.battery == null ? "-" : `${Math.round(robot.battery * 100)}%`;
   row.cells[3].textContent = robot.task_id ?? "-";
   row.cells[4].textContent = ago(robot.unix_millis_time);

@@ -2,10 +2,11 @@
 
 from __future__ import annotations
 
-from typing import Annotated
+from typing import Annotated, Literal
 
 from fastapi import APIRouter, Query, status
 
+from ...fleet import OPEN, TASK_STATUSES
 from ..bodies import JsonRoute
 from ..deps import Caller, Store, TaskId, respond
 from ..schemas import FailIn, TaskIn, TaskOut, TaskStatus, task_out
@@ -43,18 +44,26 @@ async def submit_task(body: TaskIn, store: Store, who: Caller):
 
 @router.get("", response_model=list[TaskOut])
 async def list_tasks(store: Store, who: Caller,
-               status: Annotated[list[TaskStatus] | None, Query(max_length=6)] = None,
+               status: Annotated[list[TaskStatus | Literal["open", "done"]] | None, Query(
+                   max_length=8, description="these statuses; open: queued, dispatched "
+                                             "or underway; done: the others")] = None,
                limit: Annotated[int, Query(ge=1, le=MAX_LIST)] = 100,
                after: Annotated[str | None, Query(max_length=40,
                                                   description="a task id")] = None):
     """Tasks oldest first, ``limit`` at a time after the task ``after``."""
+    wanted: set[str] = set(status or ())
+    if "open" in wanted:
+        wanted |= set(OPEN)
+    if "done" in wanted:
+        wanted |= set(TASK_STATUSES) - set(OPEN)
+
     def view(fleet, now):
         first = 0
         if after is not None:
             first = fleet.task(after).number
         out = []
         for task in fleet.tasks.values():  # in submission order
-            if task.number > first and (not status or task.status in status):
+            if task.number > first and (not status or task.status in wanted):
                 out.append(task_out(task))
                 if len(out) == limit:
                     break
