@@ -25,6 +25,7 @@ only the tail; and compaction), :mod:`.models` (model files), :mod:`.tokens`,
 from __future__ import annotations
 
 import contextlib
+import functools
 import logging
 import threading
 import time
@@ -45,7 +46,7 @@ from ..auth import Principal
 from ..migrations import upgrade
 from ..schemas import event_out, robot_out
 from . import models
-from .dialect import dialect_for, unwrap
+from .dialect import dialect_for, outcome_of, unwrap
 from .events import EventLog
 from .locking import Guard, Unavailable, WriteLock
 from .snapshots import SNAPSHOT_EVENTS, SNAPSHOT_SECONDS, Snapshots
@@ -227,7 +228,7 @@ class FleetStore:
                         self._read_back_apart()
                         raise
                 if changed and len(writes) > 1 and isinstance(exc, Exception):
-                    return [_outcome_of(self.write, *one) for one in writes]
+                    return [outcome_of(functools.partial(self.write, *one)) for one in writes]
                 raise
             if new and self._on_commit:  # committed: its followers have it at once
                 first = fleet.seq - len(new) + 1  # (one whose loop ended is not told)
@@ -653,14 +654,6 @@ def _reported(name: str, state: dict[str, Any]
         events = fleet.report(name, now, **state)
         return robot_out(fleet.robot(name), now, fleet.heartbeat_timeout), events
     return command
-
-
-def _outcome_of(write: Callable[..., Any], *args: Any) -> Any:
-    """What ``write(*args)`` returns, or the exception it raises."""
-    try:
-        return write(*args)
-    except Exception as exc:
-        return exc
 
 
 def _empty(conn: sa.Connection, table: sa.Table) -> bool:

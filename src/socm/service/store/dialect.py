@@ -34,7 +34,7 @@ from ...core.errors import InputError
 from .. import db
 
 __all__ = ["Dialect", "Inline", "Leadership", "OneThread", "PostgreSQL", "Runner", "SQLite",
-           "dialect_for", "unwrap"]
+           "dialect_for", "outcome_of", "unwrap"]
 
 T = TypeVar("T")
 
@@ -83,6 +83,14 @@ def unwrap(outcome: Any) -> Any:
     if isinstance(outcome, BaseException):
         raise outcome
     return outcome
+
+
+def outcome_of(call: Callable[[], Any]) -> Any:
+    """What ``call()`` returns, or the exception it raises (:func:`unwrap` undoes it)."""
+    try:
+        return call()
+    except BaseException as exc:
+        return exc
 
 
 class Inline(Runner):
@@ -151,13 +159,12 @@ class OneThread(Runner):
             together = [(item, f) for item, f in together if f.set_running_or_notify_cancel()]
             if not together:
                 continue
-            if run is None:
-                _settle(done, job)
-                continue
-            try:
-                outcomes = run([item for item, _ in together])
-            except BaseException as exc:  # (the batch as a whole: each caller is told)
-                outcomes = [exc] * len(together)
+            if run is None:  # (a call of its own)
+                outcomes = [outcome_of(job)]
+            else:
+                outcomes = outcome_of(functools.partial(run, [item for item, _ in together]))
+                if isinstance(outcomes, BaseException):  # (the batch as a whole: all told)
+                    outcomes = [outcomes] * len(together)
             for (_, future), outcome in zip(together, outcomes, strict=True):
                 if isinstance(outcome, BaseException):
                     future.set_exception(outcome)
@@ -169,13 +176,6 @@ class OneThread(Runner):
             self._closed = True
             self._ready.notify()
         self._thread.join()
-
-
-def _settle(future: concurrent.futures.Future, call: Callable[[], Any]) -> None:
-    try:
-        future.set_result(call())
-    except BaseException as exc:
-        future.set_exception(exc)
 
 
 class Leadership(abc.ABC):

@@ -199,8 +199,7 @@ class Hub:
                         Batch.joined(me.waiting)
                     me.waiting.clear()
                     me.backlog = 0
-                    if not _after(batch, me.after):  # (read already, with the history)
-                        batch = _rising(batch, me.after)
+                    batch = _rising(batch, me.after)  # (less what it read with the history)
                     if batch:
                         me.after = batch[-1]["seq"]
                         spoke = sent = time.monotonic()
@@ -288,24 +287,20 @@ class Hub:
             _wake_all(self._followers)
 
 
-def _after(batch: Batch, seq: int) -> bool:
-    """Is every event of ``batch`` after ``seq``, each after the one before?"""
-    last = seq
-    for event in batch:
-        if event["seq"] <= last:
-            return False
-        last = event["seq"]
-    return True
-
-
 def _rising(batch: Batch, seq: int) -> Batch:
-    """The events of ``batch`` after ``seq``, each after the one kept before it."""
-    out, last = Batch(), seq
-    for event in batch:
+    """The events of ``batch`` after ``seq``, each after the one kept before it:
+    ``batch`` itself when that is all of it (the common case, its encodings shared
+    with the other streams), else a new batch."""
+    out: Batch | None = None
+    last = seq
+    for i, event in enumerate(batch):
         if event["seq"] > last:
-            out.append(event)
             last = event["seq"]
-    return out
+            if out is not None:
+                out.append(event)
+        elif out is None:  # (the first to drop: a batch of those kept before it)
+            out = Batch(batch[:i])
+    return batch if out is None else out
 
 
 def _wake_all(followers: Iterable[_Follower]) -> None:

@@ -182,13 +182,10 @@ class VdaTransport:
                         log.info("VDA 5050: connected to %s:%s", self.config.host,
                                  self.config.port)
                         await self._session(client, stopping)
-                except aiomqtt.MqttError as exc:
-                    log.warning("VDA 5050: the broker is away (%s); again in %.1f s", exc,
-                                backoff)
-                    await _wait(stopping, backoff)
-                    backoff = min(MAX_BACKOFF, backoff * 2)
-                except InputError as exc:  # (the database away, ...: the session again)
-                    log.warning("VDA 5050: %s; the session again in %.1f s", exc, backoff)
+                except (aiomqtt.MqttError, InputError) as exc:  # (the database away, ...)
+                    what = "the broker is away" if isinstance(exc, aiomqtt.MqttError) \
+                        else "the session failed"
+                    log.warning("VDA 5050: %s (%s); again in %.1f s", what, exc, backoff)
                     await _wait(stopping, backoff)
                     backoff = min(MAX_BACKOFF, backoff * 2)
                 finally:
@@ -358,22 +355,14 @@ class VdaTransport:
                     vehicle.canceling.discard(canceled)
             if vehicle.canceling and status == "idle":
                 status = "working"  # until the vehicle says its canceled order stopped
-        given = {k: v for k, v in (("status", status), ("battery", report.battery),
-                                   ("location", report.location)) if v is not None}
+        given = _given(status=status, battery=report.battery, location=report.location)
         binding, store = vehicle.binding, self.store
 
         def reported() -> tuple[str | None, str | None, str | None]:
             """The robot the vehicle is (looked up again: an admin may bind it), told
             the state; and its task with the task's status. One call of the store's,
             as a state message comes several times a second per vehicle."""
-            def robot_and_task(fleet: Fleet, now: float
-                               ) -> tuple[str | None, str | None, str | None]:
-                name = fleet.by_vda(binding)
-                task_id = None if name is None else fleet.robots[name].task
-                task = None if task_id is None else fleet.tasks.get(task_id)
-                return name, task_id, None if task is None else task.status
-
-            found = store.read(robot_and_task)
+            found = store.read(lambda fleet, now: _robot_and_task(fleet, binding))
             if found[0] is not None:
                 store.report(found[0], **given)
             return found
@@ -446,8 +435,7 @@ class VdaTransport:
         await self.store.commit(command)
 
     async def _report(self, robot: str, **state: Any) -> None:
-        given = {k: v for k, v in state.items() if v is not None}
-        await self.store.report_async(robot, **given)
+        await self.store.report_async(robot, **_given(**state))
 
     # -- outbound -------------------------------------------------------------------------
     async def on_event(self, event: dict[str, Any]) -> None:
@@ -547,6 +535,20 @@ class VdaTransport:
 
 #: This process, as ``GET /vda`` names the leader.
 _PROCESS = f"{socket.gethostname()}:{os.getpid()}"
+
+
+def _given(**state: Any) -> dict[str, Any]:
+    """What a report says: the parts of ``state`` that are not ``None``."""
+    return {k: v for k, v in state.items() if v is not None}
+
+
+def _robot_and_task(fleet: Fleet, binding: dict[str, str]
+                    ) -> tuple[str | None, str | None, str | None]:
+    """The robot that is the vehicle ``binding``, its task and the task's status."""
+    name = fleet.by_vda(binding)
+    task_id = None if name is None else fleet.robots[name].task
+    task = None if task_id is None else fleet.tasks.get(task_id)
+    return name, task_id, None if task is None else task.status
 
 
 async def _wait(stopping: asyncio.Event, seconds: float) -> None:
